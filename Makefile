@@ -1,0 +1,47 @@
+# Balance-control FMU toolchain. `make help` lists the targets.
+# Every target creates the Python environment (.venv, from pyproject.toml) when it is missing.
+
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed-stamp
+BUILD := build
+FMU_MODELS := BlockPerson BlockPersonDrivenPlatform
+FMUS := $(FMU_MODELS:%=$(BUILD)/fmu/%.fmu)
+MODELICA_SOURCES := $(shell find modelica -name '*.mo' -o -name 'package.order')
+FMU_BUILDER_SOURCES := $(shell find fmu -name '*.py' -o -name '*.c' -o -name '*.h')
+
+.DEFAULT_GOAL := help
+.PHONY: help setup fmu check-fmu test lint clean pipeline
+
+help: ## list the targets
+	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  %-12s %s\n", $$1, $$2}'
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $@
+
+setup: $(STAMP) ## create the Python environment (.venv) from pyproject.toml
+
+$(BUILD)/fmu/%.fmu: $(MODELICA_SOURCES) $(FMU_BUILDER_SOURCES) $(STAMP)
+	$(PY) -m fmu build --model $* --out $(BUILD)/fmu
+
+fmu: $(FMUS) ## build the plant FMUs from the Modelica sources into build/fmu/
+
+check-fmu: $(FMUS) ## validate the FMUs and run their conformance tests
+	$(PY) -m fmu check $(FMUS)
+	$(PY) -m pytest -q tests/fmu
+
+pipeline: check-fmu ## run the whole study (PROFILE=paper|quick)
+
+test: $(STAMP) ## run all tests (builds what they need)
+	$(PY) -m pytest
+
+lint: $(STAMP) ## static checks (ruff)
+	$(PY) -m ruff check .
+	$(PY) -m ruff format --check .
+
+clean: ## remove build outputs (keeps .venv)
+	rm -rf $(BUILD)
