@@ -1,0 +1,1 @@
+"""Linearization, Peterka reference model, frequency responses, figures, tables and the report."""

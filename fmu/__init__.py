@@ -1,0 +1,1 @@
+"""Modelica -> CasADi -> explicit ODE -> C -> FMI 2.0 FMU builder, and the FMU checks."""
