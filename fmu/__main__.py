@@ -1,0 +1,34 @@
+"""Command line of the FMU builder: `python -m fmu build|check ...`."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m fmu", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    build = sub.add_parser("build", help="build an FMU from a Modelica class of the BalancePlant library")
+    build.add_argument("--model", required=True, help="class name, short (BlockPerson) or full")
+    build.add_argument("--out", type=Path, default=Path("build/fmu"), help="output directory")
+    check = sub.add_parser("check", help="validate FMUs (fmpy validate) and report findings")
+    check.add_argument("fmus", nargs="+", type=Path)
+    args = parser.parse_args(argv)
+
+    if args.command == "build":
+        from .build import build_fmu
+
+        start = time.perf_counter()
+        built = build_fmu(args.model, args.out)
+        print(f"built {built.path} ({built.model.source.class_name}) in {time.perf_counter() - start:.1f} s")
+        return 0
+    from .check import check_fmus
+
+    return 0 if check_fmus(args.fmus) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,3 @@
+within BalancePlant;
+package Components "Body, platforms, ankle stop and muscles"
+end Components;

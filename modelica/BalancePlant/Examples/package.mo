@@ -1,0 +1,3 @@
+within BalancePlant;
+package Examples "Experiments on the plant; each doubles as a regression case"
+end Examples;

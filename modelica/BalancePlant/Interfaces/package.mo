@@ -1,0 +1,3 @@
+within BalancePlant;
+package Interfaces "Connectors"
+end Interfaces;

@@ -1,0 +1,3 @@
+within BalancePlant;
+package Plants "Assembled plants exported as FMUs"
+end Plants;
