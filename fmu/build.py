@@ -26,6 +26,7 @@ import pymoca
 
 from .causalize import ExplicitModel, causalize
 from .description import model_description_xml
+from .freshness import BUILD_INFO, source_digest
 from .modelica import MODELICA_DIR, load_model
 
 C_DIR = Path(__file__).resolve().parent / "c"
@@ -251,6 +252,14 @@ def build_fmu(name: str, out_dir: Path, modelica_dir: Path = MODELICA_DIR) -> Bu
         deps = dependency_pattern(model)
         xml = model_description_xml(model, guid, deps, source_files=sources, tool=_tool_name())
         (root / "modelDescription.xml").write_text(xml)
+        build_info = {
+            "class_name": model.source.class_name,
+            "guid": guid,
+            "source_digest": source_digest(modelica_dir),
+            "tool": _tool_name(),
+        }
+        (root / BUILD_INFO).parent.mkdir(parents=True)
+        (root / BUILD_INFO).write_text(json.dumps(build_info, indent=2) + "\n")
         (root / "documentation").mkdir()
         (root / "documentation" / "index.html").write_text(documentation_html(model))
         fmu_path = out_dir / f"{identifier}.fmu"

@@ -188,9 +188,11 @@ def model_description_xml(
     def known_index(j: int) -> int:
         return j + 1 if j < nx else 2 * nx + (j - nx) + 1  # states come first, inputs after the derivatives
 
+    def dependency_list(deps: list[int]) -> str:
+        return " ".join(str(known_index(j)) for j in deps)
+
     first_alg = 2 * nx + nu + len(model.parameters) + len(model.calculated_parameters)
     structure = ET.SubElement(root, "ModelStructure")
-    out = ET.SubElement(structure, "Outputs")
     unknown_outputs = []
     for k, name in enumerate(model.algebraics):
         if name in outputs:
@@ -198,10 +200,10 @@ def model_description_xml(
     for i, name in enumerate(model.states):
         if name in outputs:
             unknown_outputs.append((i + 1, [i]))
-    for index, deps in unknown_outputs:
-        ET.SubElement(
-            out, "Unknown", {"index": str(index), "dependencies": " ".join(str(known_index(j)) for j in deps)}
-        )
+    if unknown_outputs:  # the schema forbids an empty Outputs element
+        out = ET.SubElement(structure, "Outputs")
+        for index, deps in unknown_outputs:
+            ET.SubElement(out, "Unknown", {"index": str(index), "dependencies": dependency_list(deps)})
     ders = ET.SubElement(structure, "Derivatives")
     for i in range(nx):
         ET.SubElement(

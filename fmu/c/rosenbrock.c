@@ -50,11 +50,13 @@ static int lu_factor(double *a, size_t n, size_t *piv) {
 }
 
 static void lu_solve(const double *a, size_t n, const size_t *piv, double *b) {
+    /* the factorization swapped whole rows, so apply every interchange before the substitutions */
     for (size_t k = 0; k < n; k++) {
         size_t p = piv[k];
         if (p != k) { double tmp = b[k]; b[k] = b[p]; b[p] = tmp; }
-        for (size_t i = k + 1; i < n; i++) b[i] -= a[k * n + i] * b[k];
     }
+    for (size_t k = 0; k < n; k++)
+        for (size_t i = k + 1; i < n; i++) b[i] -= a[k * n + i] * b[k];
     for (size_t k = n; k-- > 0;) {
         b[k] /= a[k * n + k];
         for (size_t i = 0; i < k; i++) b[i] -= a[k * n + i] * b[k];

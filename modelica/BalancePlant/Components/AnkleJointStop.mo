@@ -2,10 +2,10 @@ within BalancePlant.Components;
 model AnkleJointStop "Smooth, stiff joint limits on the ankle angle, written without events"
   import BalancePlant.Units;
   parameter Units.Angle limit(min = 0) = 0.13962634015954636 "joint limit on |ankle angle| (8 deg)";
-  parameter Units.RotationalSpringConstant stiffness(min = 0) = 2e4
-    "stop stiffness beyond the limit (a slumped body penetrates about 0.2 deg)";
-  parameter Units.RotationalDampingConstant damping(min = 0) = 1e3
-    "stop damping while in contact (damping ratio about 0.5 for the block body)";
+  parameter Units.RotationalSpringConstant stiffness(min = 0) = 1e5
+    "stop stiffness beyond the limit (a slumped body penetrates about 0.04 deg)";
+  parameter Units.RotationalDampingConstant damping(min = 0) = 3e3
+    "stop damping while in contact (damping ratio about 0.66 for the block body)";
   parameter Units.Angle transition(min = 1e-6) = 0.0017453292519943296
     "smoothing width of the stop (0.1 deg): the softplus penalty is C-infinity, so no events are needed";
   BalancePlant.Interfaces.Flange flange_body "the body's side of the ankle";

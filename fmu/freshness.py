@@ -1,0 +1,58 @@
+"""Know whether a built FMU still matches its sources, without re-running the builder.
+
+Each FMU carries resources/build-info.json with a digest of every input of the build: the Modelica
+library and the builder itself (its Python and C sources). An FMU whose digest differs from the current
+sources is stale and is rebuilt (or reported) rather than used.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import zipfile
+from pathlib import Path
+
+from .modelica import MODELICA_DIR, resolve_class_name
+
+BUILDER_DIR = Path(__file__).resolve().parent
+# the builder's files whose content shapes an FMU (checks and command-line code do not)
+BUILDER_FILES = ("modelica.py", "causalize.py", "build.py", "description.py", "units.py")
+BUILD_INFO = "resources/build-info.json"
+
+
+def source_digest(modelica_dir: Path = MODELICA_DIR) -> str:
+    """sha256 over the Modelica library and the builder's sources (paths and contents)."""
+    digest = hashlib.sha256()
+    files = sorted(p for p in modelica_dir.rglob("*") if p.is_file() and p.suffix in (".mo", ".order", ""))
+    files += [BUILDER_DIR / name for name in BUILDER_FILES]
+    files += sorted(p for p in (BUILDER_DIR / "c").iterdir() if p.suffix in (".c", ".h"))
+    for path in files:
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def read_build_info(fmu: Path) -> dict | None:
+    """The build record stored in an FMU, or None when the file is missing or unreadable."""
+    try:
+        with zipfile.ZipFile(fmu) as archive:
+            return json.loads(archive.read(BUILD_INFO))
+    except (OSError, KeyError, zipfile.BadZipFile, json.JSONDecodeError):
+        return None
+
+
+def is_fresh(fmu: Path, modelica_dir: Path = MODELICA_DIR) -> bool:
+    """True when the FMU exists and was built from the current sources."""
+    info = read_build_info(fmu)
+    return info is not None and info.get("source_digest") == source_digest(modelica_dir)
+
+
+def ensure_fmu(name: str, out_dir: Path, modelica_dir: Path = MODELICA_DIR) -> Path:
+    """Path of an up-to-date FMU for the class `name` in out_dir, building it when missing or stale."""
+    class_name = resolve_class_name(name, modelica_dir)
+    path = out_dir / f"{class_name.rsplit('.', 1)[-1]}.fmu"
+    if not is_fresh(path, modelica_dir):
+        from .build import build_fmu
+
+        build_fmu(class_name, out_dir, modelica_dir)
+    return path

@@ -1,0 +1,117 @@
+"""Load a built FMU with fmpy once and create instances whose log messages are kept.
+
+fmpy's low-level classes mirror the FMI calls; this module adds what every user of our FMUs needs: the
+archive extracted once, value references by name, and a logger that records the FMU's messages so that
+an error can be reported with the FMU's own explanation.
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+from ctypes import byref
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import (
+    FMU2Model,
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+from fmpy.logging import addLoggerProxy
+
+_STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
+
+
+@dataclass
+class LogRecord:
+    """One message the FMU sent to the logger."""
+
+    instance: str
+    status: str
+    category: str
+    message: str
+
+
+@dataclass
+class MessageLog:
+    """FMI callbacks whose logger appends to `records` (kept alive as long as this object)."""
+
+    records: list[LogRecord] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        from fmpy import calloc, free
+
+        def log(_env, instance, status, category, message):
+            label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+            self.records.append(
+                LogRecord(instance.decode(errors="replace"), label, category.decode(errors="replace"),
+                          message.decode(errors="replace"))
+            )  # fmt: skip
+
+        self._logger = fmi2CallbackLoggerTYPE(log)
+        self.callbacks = fmi2CallbackFunctions()
+        self.callbacks.logger = self._logger
+        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(byref(self.callbacks))  # formats the FMU's printf-style message in C
+
+    def last(self, status: str | None = None) -> str:
+        """The last message (with the given status), or '' when there is none."""
+        for record in reversed(self.records):
+            if status is None or record.status == status:
+                return record.message
+        return ""
+
+
+class LoadedFmu:
+    """An FMU extracted once; instances are created from it on demand."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        self.description = read_model_description(str(self.path))
+        self._dir = tempfile.mkdtemp(prefix=f"{self.path.stem}-")
+        extract(str(self.path), self._dir)
+        self.variables = {v.name: v for v in self.description.modelVariables}
+        self.vr = {name: v.valueReference for name, v in self.variables.items()}
+
+    @property
+    def guid(self) -> str:
+        return self.description.guid
+
+    def names(self, causality: str) -> list[str]:
+        """Variable names with the given causality, in model-description order."""
+        return [v.name for v in self.description.modelVariables if v.causality == causality]
+
+    def start_value(self, name: str) -> float:
+        """The start value of a variable as recorded in modelDescription.xml."""
+        return float(self.variables[name].start)
+
+    def instantiate(self, kind: str = "CoSimulation", name: str = "instance", log: MessageLog | None = None,
+                    logging_on: bool = False):  # fmt: skip
+        """A new FMU2Slave or FMU2Model instance; `log` collects its messages."""
+        cls = FMU2Slave if kind == "CoSimulation" else FMU2Model
+        identifier = (
+            self.description.coSimulation if kind == "CoSimulation" else self.description.modelExchange
+        ).modelIdentifier
+        instance = cls(
+            guid=self.guid, unzipDirectory=self._dir, modelIdentifier=identifier, instanceName=name
+        )
+        log = log if log is not None else MessageLog()
+        instance.instantiate(callbacks=log.callbacks, loggingOn=logging_on)
+        instance.message_log = log
+        return instance
+
+    def close(self) -> None:
+        """Remove the extracted files (instances must be freed first)."""
+        shutil.rmtree(self._dir, ignore_errors=True)
+
+    def __enter__(self) -> LoadedFmu:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
