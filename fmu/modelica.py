@@ -141,7 +141,7 @@ def _flat_metadata(tree, class_name: str) -> dict[str, VariableInfo]:
 
         info[name] = VariableInfo(
             name=name,
-            description=symbol.comment or "",
+            description=symbol.comment or declared_description(tree, class_name, name),
             unit=_primary(symbol.unit),
             display_unit=_primary(symbol.displayUnit),
             quantity=_primary(symbol.quantity),
@@ -150,6 +150,65 @@ def _flat_metadata(tree, class_name: str) -> dict[str, VariableInfo]:
             nominal=number("nominal", None),
         )
     return info
+
+
+def _reference_parts(ref) -> list[str]:
+    return list(ref.to_tuple()) if hasattr(ref, "to_tuple") else str(ref).split(".")
+
+
+def _lookup_class(root, scope: list[str], parts: list[str]) -> list[str] | None:
+    """Full path of the class `parts` as seen from the class at path `scope` (innermost scope first)."""
+    for k in range(len(scope), -1, -1):
+        node, path = root, scope[:k] + parts
+        for part in path:
+            node = getattr(node, "classes", {}).get(part)
+            if node is None:
+                break
+        else:
+            return path
+    return None
+
+
+def _class_at(root, path: list[str]):
+    node = root
+    for part in path:
+        node = node.classes[part]
+    return node
+
+
+def _find_symbol(root, class_path: list[str], name: str):
+    """(symbol, path of the class declaring it), searching the class and the classes it extends."""
+    cls = _class_at(root, class_path)
+    if name in cls.symbols:
+        return cls.symbols[name], class_path
+    for clause in cls.extends:
+        base = _lookup_class(root, class_path[:-1], _reference_parts(clause.component))
+        if base is not None:
+            found = _find_symbol(root, base, name)
+            if found is not None:
+                return found
+    return None
+
+
+def declared_description(tree, class_name: str, variable: str) -> str:
+    """The description string where `variable` (a flattened name like "muscle_cw.damping") is declared.
+
+    pymoca's flattening keeps the description strings of top-level variables only, so nested ones are
+    looked up in the declaring classes.
+    """
+    path = class_name.split(".")
+    parts = variable.split(".")
+    for i, part in enumerate(parts):
+        found = _find_symbol(tree, path, part)
+        if found is None:
+            return ""
+        symbol, owner = found
+        if i == len(parts) - 1:
+            return symbol.comment or ""
+        path = _lookup_class(tree, owner, _reference_parts(symbol.type))
+        if path is None:
+            return ""
+    return ""
 
 
 def load_model(name: str, modelica_dir: Path = MODELICA_DIR) -> FlatModel:

@@ -11,7 +11,9 @@ from fmpy import simulate_fmu
 from fmu.runtime import LoadedFmu
 
 
-def initialized(fmu: LoadedFmu, start: dict[str, float] | None = None, inputs: dict[str, float] | None = None):
+def initialized(
+    fmu: LoadedFmu, start: dict[str, float] | None = None, inputs: dict[str, float] | None = None
+):
     s = fmu.instantiate()
     s.setupExperiment(tolerance=1e-8)
     values = {**(start or {}), **(inputs or {})}
@@ -36,7 +38,11 @@ def test_sigmoid_key_points(plant):
     f_max = plant.start_value("muscle_cw.max_force")
     v_o = plant.start_value("muscle_cw.half_activation_voltage")
     c = plant.start_value("muscle_cw.steepness")
-    for voltage, expected in [(v_o, f_max / 2), (-60.0, f_max / (1 + math.exp(c * 10))), (-40.0, f_max / (1 + math.exp(-c * 10)))]:
+    for voltage, expected in [
+        (v_o, f_max / 2),
+        (-60.0, f_max / (1 + math.exp(c * 10))),
+        (-40.0, f_max / (1 + math.exp(-c * 10))),
+    ]:
         s = initialized(plant, inputs={"motor_v_cw": voltage})
         assert get(plant, s, "muscle_cw.stimulus_force") == pytest.approx(expected, rel=1e-12)
         s.freeInstance()
@@ -80,7 +86,12 @@ def test_isometric_steady_tension(example_fmus):
     result = simulate_fmu(str(example_fmus["IsometricMuscle"]), output=["muscle.tension", "muscle.activation"],
                           relative_tolerance=1e-10)  # fmt: skip
     x, kpe, kse = p["imposed_stretch"], p["muscle.parallel_stiffness"], p["muscle.serial_stiffness"]
-    v, f_max, v_o, c = p["imposed_voltage"], p["muscle.max_force"], p["muscle.half_activation_voltage"], p["muscle.steepness"]
+    v, f_max, v_o, c = (
+        p["imposed_voltage"],
+        p["muscle.max_force"],
+        p["muscle.half_activation_voltage"],
+        p["muscle.steepness"],
+    )
     activation = (1 - (x / p["muscle.width"]) ** 2) * f_max / (1 + math.exp(c * (v_o - v)))
     expected = (kpe * x + activation) / (1 + kpe / kse)
     assert result["muscle.activation"][-1] == pytest.approx(activation, rel=1e-10)
@@ -111,7 +122,9 @@ def test_small_angle_fall_grows_at_sqrt_mgh_over_J(plant_fmu, plant):
 
 
 def test_passive_body_slumps_onto_the_stop_and_stays(example_fmus):
-    result = simulate_fmu(str(example_fmus["PassiveFall"]), output=["plant.ankle_angle", "plant.body.angular_velocity"])
+    result = simulate_fmu(
+        str(example_fmus["PassiveFall"]), output=["plant.ankle_angle", "plant.body.angular_velocity"]
+    )
     angle = np.degrees(result["plant.ankle_angle"])
     limit = 8.0
     # the smoothed stop engages within a few transition widths (0.1 deg) of the limit
@@ -127,7 +140,9 @@ def test_equal_coactivation_holds_the_upright_body_at_isometric_tension(example_
     result = simulate_fmu(str(fmu), output=["plant.tension_cw", "plant.tension_ccw", "plant.body_angle"])
     with LoadedFmu(fmu) as loaded:
         f_max = loaded.start_value("plant.muscle_cw.max_force")
-        kpe, kse = (loaded.start_value(f"plant.muscle_cw.{n}") for n in ("parallel_stiffness", "serial_stiffness"))
+        kpe, kse = (
+            loaded.start_value(f"plant.muscle_cw.{n}") for n in ("parallel_stiffness", "serial_stiffness")
+        )
     expected = (f_max / 2) / (1 + kpe / kse)  # -50 mV is the sigmoid's midpoint; stretch 0 when upright
     assert result["plant.tension_cw"][-1] == pytest.approx(expected, rel=1e-6)
     assert result["plant.tension_ccw"][-1] == pytest.approx(expected, rel=1e-6)

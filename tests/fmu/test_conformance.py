@@ -40,7 +40,9 @@ def test_interface_of_the_plant(plant_fmu):
     # every variable is described, and every parameter can be set from outside
     assert all(v.description for v in md.modelVariables if v.causality in ("input", "output", "parameter"))
     params = [v for v in md.modelVariables if v.causality == "parameter"]
-    assert {"body.mass", "muscle_cw.damping", "muscle_cw.steepness", "platform.amplitude"} <= {p.name for p in params}
+    assert {"body.mass", "muscle_cw.damping", "muscle_cw.steepness", "platform.amplitude"} <= {
+        p.name for p in params
+    }
     assert all(p.variability == "fixed" and p.initial == "exact" for p in params)
 
 
