@@ -49,9 +49,13 @@ class MessageLog:
         def log(_env, instance, status, category, message):
             label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
             self.records.append(
-                LogRecord(instance.decode(errors="replace"), label, category.decode(errors="replace"),
-                          message.decode(errors="replace"))
-            )  # fmt: skip
+                LogRecord(
+                    instance.decode(errors="replace"),
+                    label,
+                    category.decode(errors="replace"),
+                    message.decode(errors="replace"),
+                )
+            )
 
         self._logger = fmi2CallbackLoggerTYPE(log)
         self.callbacks = fmi2CallbackFunctions()
@@ -91,8 +95,13 @@ class LoadedFmu:
         """The start value of a variable as recorded in modelDescription.xml."""
         return float(self.variables[name].start)
 
-    def instantiate(self, kind: str = "CoSimulation", name: str = "instance", log: MessageLog | None = None,
-                    logging_on: bool = False):  # fmt: skip
+    def instantiate(
+        self,
+        kind: str = "CoSimulation",
+        name: str = "instance",
+        log: MessageLog | None = None,
+        logging_on: bool = False,
+    ):
         """A new FMU2Slave or FMU2Model instance; `log` collects its messages."""
         cls = FMU2Slave if kind == "CoSimulation" else FMU2Model
         identifier = (

@@ -83,8 +83,11 @@ def _angle_for_stretch(plant, stretch, arm):
 def test_isometric_steady_tension(example_fmus):
     with LoadedFmu(example_fmus["IsometricMuscle"]) as fmu:
         p = {n: fmu.start_value(n) for n in fmu.names("parameter")}
-    result = simulate_fmu(str(example_fmus["IsometricMuscle"]), output=["muscle.tension", "muscle.activation"],
-                          relative_tolerance=1e-10)  # fmt: skip
+    result = simulate_fmu(
+        str(example_fmus["IsometricMuscle"]),
+        output=["muscle.tension", "muscle.activation"],
+        relative_tolerance=1e-10,
+    )
     x, kpe, kse = p["imposed_stretch"], p["muscle.parallel_stiffness"], p["muscle.serial_stiffness"]
     v, f_max, v_o, c = (
         p["imposed_voltage"],
@@ -113,8 +116,14 @@ def test_small_angle_fall_grows_at_sqrt_mgh_over_J(plant_fmu, plant):
     # muscles made inert (tension clipped to zero), platform still: a pure inverted pendulum
     inert = {"muscle_cw.max_tension": 0.0, "muscle_ccw.max_tension": 0.0, "platform.amplitude": 0.0}
     theta0 = 1e-3
-    result = simulate_fmu(str(plant_fmu), stop_time=0.6, output_interval=0.01, relative_tolerance=1e-10,
-                          start_values={**inert, "body.angle": theta0}, output=["body_angle", "body.inertia"])  # fmt: skip
+    result = simulate_fmu(
+        str(plant_fmu),
+        stop_time=0.6,
+        output_interval=0.01,
+        relative_tolerance=1e-10,
+        start_values={**inert, "body.angle": theta0},
+        output=["body_angle", "body.inertia"],
+    )
     m, g, h = (plant.start_value(f"body.{n}") for n in ("mass", "gravity", "com_height"))
     rate = math.sqrt(m * g * h / result["body.inertia"][0])
     # linearized solution theta0*cosh(rate*t); below 3e-3 rad the sin nonlinearity is below 2e-6 relative

@@ -28,9 +28,16 @@ def test_interface_of_the_plant(plant_fmu):
     outputs = [v.name for v in md.modelVariables if v.causality == "output"]
     assert inputs == ["motor_v_cw", "motor_v_ccw"]
     assert set(outputs) >= {
-        "platform_angle", "body_angle", "ankle_angle", "ankle_angular_velocity",
-        "tension_cw", "tension_ccw", "length_cw", "length_ccw", "ankle_torque",
-    }  # fmt: skip
+        "platform_angle",
+        "body_angle",
+        "ankle_angle",
+        "ankle_angular_velocity",
+        "tension_cw",
+        "tension_ccw",
+        "length_cw",
+        "length_ccw",
+        "ankle_torque",
+    }
     assert by_name["motor_v_cw"].unit == "mV" and float(by_name["motor_v_cw"].start) == -60.0
     assert by_name["body_angle"].unit == "rad" and by_name["body_angle"].displayUnit == "deg"
     assert by_name["tension_cw"].unit == "N"
@@ -63,6 +70,11 @@ def test_archive_ships_sources_documentation_and_build_record(plant_fmu):
     with zipfile.ZipFile(plant_fmu) as archive:
         names = set(archive.namelist())
     assert {"modelDescription.xml", "binaries/linux64/BlockPerson.so", "documentation/index.html"} <= names
-    assert {"sources/fmu_unity.c", "sources/fmi2_instance.c", "sources/model_equations.c",
-            "sources/rosenbrock.c", "sources/model_info.h"} <= names  # fmt: skip
+    assert {
+        "sources/fmu_unity.c",
+        "sources/fmi2_instance.c",
+        "sources/model_equations.c",
+        "sources/rosenbrock.c",
+        "sources/model_info.h",
+    } <= names
     assert "resources/build-info.json" in names
