@@ -184,15 +184,14 @@ def _solve_blockwise(residual, unknowns, equation_text, unknown_names, class_nam
 
 def _singular_message(sparsity, equation_text, unknown_names, class_name) -> str:
     n = sparsity.size2()
-    _, rowperm, colperm, rowblock, colblock, coarse_rows, coarse_cols = sparsity.btf()
-    # Rows of the over-determined part and columns of the under-determined part of the coarse decomposition.
-    unmatched_cols = [colperm[i] for i in range(coarse_cols[1])] if len(coarse_cols) > 1 else []
-    unmatched_rows = (
-        [rowperm[i] for i in range(coarse_rows[-2], sparsity.size1())] if len(coarse_rows) > 2 else []
-    )
+    _, rowperm, colperm, _, _, coarse_rows, coarse_cols = sparsity.btf()
+    # CasADi's coarse Dulmage-Mendelsohn blocks come transposed with respect to CSparse's: the first two row
+    # blocks hold the over-determined equations, the last two column blocks the under-determined unknowns.
+    over = [rowperm[i] for i in range(coarse_rows[0], coarse_rows[2])]
+    under = [colperm[i] for i in range(coarse_cols[2], coarse_cols[4])]
     parts = [f"'{class_name}' is structurally singular (structural rank {ca.sprank(sparsity)} < {n})"]
-    if unmatched_cols:
-        parts.append("underdetermined unknowns: " + ", ".join(unknown_names[c] for c in unmatched_cols[:10]))
-    if unmatched_rows:
-        parts.append("overdetermined equations: " + "; ".join(equation_text[r] for r in unmatched_rows[:10]))
+    if under:
+        parts.append("underdetermined unknowns: " + ", ".join(unknown_names[c] for c in under[:10]))
+    if over:
+        parts.append("overdetermined equations: " + "; ".join(equation_text[r] for r in over[:10]))
     return "; ".join(parts)
