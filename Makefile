@@ -12,7 +12,7 @@ MODELICA_SOURCES := $(shell find modelica -name '*.mo' -o -name 'package.order')
 FMU_BUILDER_SOURCES := $(shell find fmu -name '*.py' -o -name '*.c' -o -name '*.h')
 
 .DEFAULT_GOAL := help
-.PHONY: help setup fmu check-fmu test lint clean pipeline
+.PHONY: help setup fmu check-fmu reference test lint clean pipeline
 
 help: ## list the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  %-12s %s\n", $$1, $$2}'
@@ -30,9 +30,13 @@ $(BUILD)/fmu/%.fmu: $(MODELICA_SOURCES) $(FMU_BUILDER_SOURCES) $(STAMP)
 
 fmu: $(FMUS) ## build the plant FMUs from the Modelica sources into build/fmu/
 
-check-fmu: $(FMUS) ## validate the FMUs and run their conformance tests
+check-fmu: $(FMUS) ## validate the FMUs, measure their accuracy, run their conformance tests
 	$(PY) -m fmu check $(FMUS)
+	$(PY) -m fmu accuracy $(BUILD)/fmu/BlockPerson.fmu --out $(BUILD)/fmu/accuracy.json
 	$(PY) -m pytest -q tests/fmu
+
+reference: $(STAMP) ## regenerate the plant's reference CSV (CVODES) shipped in modelica/ (explicit only)
+	$(PY) -m fmu reference
 
 pipeline: check-fmu ## run the whole study (PROFILE=paper|quick)
 

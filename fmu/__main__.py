@@ -16,6 +16,10 @@ def main(argv: list[str] | None = None) -> int:
     build.add_argument("--out", type=Path, default=Path("build/fmu"), help="output directory")
     check = sub.add_parser("check", help="validate FMUs (fmpy validate) and report findings")
     check.add_argument("fmus", nargs="+", type=Path)
+    accuracy = sub.add_parser("accuracy", help="measure co-simulation accuracy against the CVODES reference")
+    accuracy.add_argument("fmu", type=Path, help="the BlockPerson FMU")
+    accuracy.add_argument("--out", type=Path, default=Path("build/fmu/accuracy.json"))
+    sub.add_parser("reference", help="regenerate the reference CSV shipped with the library (CVODES)")
     args = parser.parse_args(argv)
 
     if args.command == "build":
@@ -24,6 +28,17 @@ def main(argv: list[str] | None = None) -> int:
         start = time.perf_counter()
         built = build_fmu(args.model, args.out)
         print(f"built {built.path} ({built.model.source.class_name}) in {time.perf_counter() - start:.1f} s")
+        return 0
+    if args.command == "accuracy":
+        from .accuracy import main as accuracy_main
+
+        accuracy_main(args.fmu, args.out)
+        return 0
+    if args.command == "reference":
+        from .reference import regenerate_block_person_reference
+
+        for path in regenerate_block_person_reference():
+            print(f"wrote {path}")
         return 0
     from .check import check_fmus
 
