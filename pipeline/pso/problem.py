@@ -24,7 +24,7 @@ def _vector(owner, name, values, n=None):
     bad = np.flatnonzero(~np.isfinite(array))
     if bad.size:
         i = int(bad[0])
-        raise ValueError(f"{owner}.{name}[{i}] = {array[i]!r} is not finite; expected a finite number")
+        raise ValueError(f"{owner}.{name}[{i}] = {float(array[i])!r} is not finite; expected a finite number")
     array.flags.writeable = False
     return array
 
@@ -126,19 +126,19 @@ class Problem:
         for i in range(n):
             if not lower[i] < upper[i]:
                 raise ValueError(
-                    f"{owner}: bounds of parameter {_label(names, i)} are lower = {lower[i]!r}, "
-                    f"upper = {upper[i]!r}; expected lower < upper (free parameters only; fix a parameter "
-                    "by leaving it out, see subproblem())"
+                    f"{owner}: bounds of parameter {_label(names, i)} are lower = {float(lower[i])!r}, "
+                    f"upper = {float(upper[i])!r}; expected lower < upper (a fixed parameter does not "
+                    "belong in the problem: see subproblem())"
                 )
-            if not math.isfinite(upper[i] - lower[i]):
+            if not math.isfinite(float(upper[i]) - float(lower[i])):  # Python floats: no warning
                 raise ValueError(
                     f"{owner}: bound width of parameter {_label(names, i)} overflows "
-                    f"({lower[i]!r} .. {upper[i]!r}); expected a finite width"
+                    f"({float(lower[i])!r} .. {float(upper[i])!r}); expected a finite width"
                 )
             if not lower[i] <= seed[i] <= upper[i]:
                 raise ValueError(
-                    f"{owner}: seed{_label(names, i)} = {seed[i]!r} lies outside its bounds "
-                    f"[{lower[i]!r}, {upper[i]!r}]; the seed must be inside the bounds"
+                    f"{owner}: seed{_label(names, i)} = {float(seed[i])!r} lies outside its bounds "
+                    f"[{float(lower[i])!r}, {float(upper[i])!r}]; the seed must be inside the bounds"
                 )
         fixed = {} if self.fixed is None else dict(self.fixed)
         for key, value in fixed.items():
