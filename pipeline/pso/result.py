@@ -74,6 +74,13 @@ class EpochRecord:
         )
 
 
+_RESULT_KEYS = frozenset(
+    "problem config fingerprint epochs_completed best positions velocities costs pbest_positions pbest_costs "
+    "history n_evaluations n_penalized numpy_version".split()
+)
+"""The keys of :meth:`PSOResult.to_dict`."""
+
+
 def _frozen(array, shape, name):
     array = np.array(array, dtype=float)
     if array.shape != shape:
@@ -191,6 +198,11 @@ class PSOResult:
     @classmethod
     def from_dict(cls, data):
         """Inverse of :meth:`to_dict`. The stored fingerprint and best entry must match the content."""
+        if not isinstance(data, dict) or set(data) != _RESULT_KEYS:
+            got = sorted(data) if isinstance(data, dict) else type(data).__name__
+            raise ValueError(
+                f"PSOResult.from_dict expects exactly the keys {sorted(_RESULT_KEYS)}, got {got}"
+            )
         result = cls(
             problem=Problem.from_dict(data["problem"]),
             config=PSOConfig.from_dict(data["config"]),

@@ -3,19 +3,23 @@
 The reference below follows docs/pso.md (and the science brief's §8.2 for the study variant) one particle
 and one dimension at a time, drawing random numbers in the documented order. If the vectorized optimizer
 deviates in any rule (which r is shared, rounding, clamping, wall handling, the "<=" of the personal best,
-the first-index argmin of the global best) the histories differ.
+the first-index argmin of the global best) the histories differ. The reference also counts how often
+each rule made a difference, and the test requires every count to be non-zero, so that it cannot pass
+merely because a rule was never exercised.
 """
 
 import math
+from collections import Counter
 
 import numpy as np
 import pytest
-from pso_cases import balance_like_problem, wavy
+from pso_cases import balance_like_problem
 
 from pipeline.pso import PSOConfig, minimize
 
 
 def reference_pso(cost, problem, config):
+    used = Counter()
     rng = np.random.default_rng(config.rng_seed)
     n, d = config.n_particles, problem.n_dims
     lo, hi = problem.lower.tolist(), problem.upper.tolist()
@@ -39,6 +43,7 @@ def reference_pso(cost, problem, config):
     pbest, pbest_err = [row[:] for row in x], err[:]
     g = min(range(n), key=lambda i: (pbest_err[i], i))
     bests = [pbest_err[g]]
+    used["tied global best"] += sum(e == pbest_err[g] for e in pbest_err) > 1
     for _ in range(config.n_epochs):
         gbest = pbest[g][:]
         if config.variant == "study":
@@ -57,6 +62,7 @@ def reference_pso(cost, problem, config):
                 if config.variant == "study":
                     xn = float(np.round(xn, 4))
                 if xn < lo[j] or xn > hi[j]:
+                    used["clamped"] += 1
                     xn = min(max(xn, lo[j]), hi[j])
                     if config.variant == "standard":
                         v[i][j] = 0.0
@@ -64,31 +70,42 @@ def reference_pso(cost, problem, config):
         err = evaluate(x)
         for i in range(n):
             if err[i] <= pbest_err[i]:
+                used["tie moved a personal best"] += err[i] == pbest_err[i] and x[i] != pbest[i]
                 pbest[i], pbest_err[i] = x[i][:], err[i]
         g = min(range(n), key=lambda i: (pbest_err[i], i))
         bests.append(pbest_err[g])
-    return np.array(x), np.array(v), np.array(pbest), np.array(pbest_err), bests
+        used["tied global best"] += sum(e == pbest_err[g] for e in pbest_err) > 1
+        used["global best is not a current position"] += min(err) > pbest_err[g]
+    return np.array(x), np.array(v), np.array(pbest), np.array(pbest_err), bests, used
 
 
 @pytest.mark.parametrize("variant", ["study", "standard"])
 def test_matches_the_per_particle_reference(variant):
     problem = balance_like_problem()
     # Hyperparameters large enough that particles hit the walls, so clamping is exercised too.
-    config = PSOConfig(variant=variant, n_particles=7, n_epochs=25, w=0.9, c1=1.2, c2=1.6, rng_seed=5)
+    config = PSOConfig(variant=variant, n_particles=10, n_epochs=25, w=0.9, c1=1.2, c2=1.6, rng_seed=5)
 
     def cost(row):
-        # Quantized, so that ties are common: they exercise the "<=" of the personal best and the
-        # first-index choice of the global best.
-        return float(np.floor(4.0 * wavy(row / problem.seed)) / 4.0)
+        # Several interior minima, and quantized so that ties happen: they exercise the "<=" of the
+        # personal best and the first-index choice of the global best.
+        z = (row - problem.lower) / (problem.upper - problem.lower)
+        return float(np.floor(8.0 * (np.sum((z - 0.37) ** 2) + 0.1 * np.sum(np.cos(20.0 * z)))) / 8.0)
 
     result = minimize(lambda X: np.array([cost(r) for r in X]), problem, config, progress=False)
-    x, v, pbest, pbest_err, bests = reference_pso(cost, problem, config)
+    x, v, pbest, pbest_err, bests, used = reference_pso(cost, problem, config)
+    for rule in (
+        "clamped",
+        "tie moved a personal best",
+        "tied global best",
+        "global best is not a current position",
+    ):
+        assert used[rule] > 0, f"the reference run never exercised: {rule}"
+
     np.testing.assert_array_equal(result.positions, x)
     np.testing.assert_array_equal(result.velocities, v)
     np.testing.assert_array_equal(result.pbest_positions, pbest)
     np.testing.assert_array_equal(result.pbest_costs, pbest_err)
     np.testing.assert_array_equal(result.history_array("best_cost"), bests)
-    assert any((x == problem.lower).any(axis=1) | (x == problem.upper).any(axis=1)), "walls not reached"
 
 
 def test_study_variant_shares_one_r1_r2_per_epoch_and_rounds():

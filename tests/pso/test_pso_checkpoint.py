@@ -65,12 +65,15 @@ def test_killed_run_resumes_to_the_uninterrupted_result(tmp_path):
     checkpoint, out, calls = tmp_path / "run.ckpt", tmp_path / "out.json", tmp_path / "calls.txt"
     env = dict(os.environ, PYTHONPATH=str(REPO))
     command = [sys.executable, str(HERE / "run_pso.py"), str(checkpoint), str(out), str(calls), str(n_epochs)]
-    child = subprocess.Popen(command + ["0.03"], env=env, stderr=subprocess.PIPE)
+    log = open(tmp_path / "child.log", "wb")  # noqa: SIM115 - closed in the finally below
+    child = subprocess.Popen(command + ["0.03"], env=env, stdout=log, stderr=subprocess.STDOUT)
     try:
         deadline = time.monotonic() + 60
         completed = -1
         while completed < 8:
-            assert child.poll() is None, f"the run ended before it was killed: {child.stderr.read()!r}"
+            assert child.poll() is None, (
+                f"the run ended before it was killed: {_read(tmp_path / 'child.log')}"
+            )
             assert time.monotonic() < deadline, "no checkpoint progress within 60 s"
             time.sleep(0.01)
             if checkpoint.exists():
@@ -81,6 +84,7 @@ def test_killed_run_resumes_to_the_uninterrupted_result(tmp_path):
         if child.poll() is None:
             child.kill()
             child.wait()
+        log.close()
     assert child.returncode == -signal.SIGKILL
     assert not out.exists()
 
@@ -94,6 +98,10 @@ def test_killed_run_resumes_to_the_uninterrupted_result(tmp_path):
     resumed = json.loads(out.read_text())
     assert resumed == reference.to_dict()
     assert len(calls.read_text().splitlines()) == started + (n_epochs - saved.epochs_completed)
+
+
+def _read(path):
+    return path.read_text(errors="replace")
 
 
 def test_failing_evaluation_stops_the_run_and_resume_completes_it(tmp_path):

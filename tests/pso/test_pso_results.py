@@ -52,6 +52,8 @@ def test_result_json_round_trip(result, tmp_path):
     assert again.to_dict() == result.to_dict()
     result.write_json(tmp_path / "r.json")
     assert PSOResult.read_json(tmp_path / "r.json").to_dict() == result.to_dict()
+    with pytest.raises(ValueError, match=r"expects exactly the keys .*got \['best'"):
+        PSOResult.from_dict({"best": 1})
     tampered = json.loads(text)
     tampered["best"]["cost"] = -1.0
     with pytest.raises(ValueError, match="stored best entry"):
