@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from pipeline.pso import Problem, PSOConfig
+from pipeline.pso import Problem
 
 # Clerc & Kennedy's constriction coefficients written as inertia form (chi = 0.7298, chi * 2.05 = 1.49618):
 # a textbook setting that converges on smooth problems in a few hundred epochs. The study's c1 = c2 = 0.1
@@ -13,12 +13,8 @@ BALANCE_NAMES = ("Kp.I_tonic", "Kp_exc.E_s", "Kp_inh.E_s", "Kp_exc.g_s", "Kt_inh
 BALANCE_SEED = np.array([13.5, 134.0, -60.0, 2.2, 0.558])
 
 
-def sphere(x):
-    """Sphere function of one position (shape (n_dims,)); minimum 0 at the origin."""
-    return float(np.sum(np.asarray(x) ** 2))
-
-
 def sphere_batch(X):
+    """Sphere function per row; minimum 0 at the origin."""
     return np.sum(X**2, axis=1)
 
 
@@ -61,9 +57,3 @@ class NormalizedDistance:
 
     def __call__(self, X):
         return np.sum(((X - self.target) / self.width) ** 2, axis=1)
-
-
-def small_config(**changes):
-    values = dict(n_particles=8, n_epochs=12, rng_seed=3)
-    values.update(changes)
-    return PSOConfig(**values)

@@ -58,7 +58,7 @@ def _must_not_be_called(X):
 
 
 def test_killed_run_resumes_to_the_uninterrupted_result(tmp_path):
-    n_epochs = 40
+    n_epochs = 80  # far more than the 8 awaited, so that a slow machine still kills it mid-run
     problem, config, cost = kill_test_run(n_epochs)
     reference = minimize(cost, problem, config, progress=False)
 
