@@ -1,0 +1,113 @@
+"""Bode figures of :class:`~analysis.frequency.FRFCurve` objects (plotting only; no computation).
+
+:func:`bode_figure` overlays any number of curves (Peterka's model, the linearized SNS loop, empirical
+estimates) on a gain (dB) and phase (degrees) panel against frequency in Hz (log axis), with a third
+coherence panel when any curve carries coherence. Curves with coherence (empirical) are drawn as markers,
+the others as lines, unless ``styles`` says otherwise. :func:`save_figure` writes PNG and SVG.
+
+The figure is a bare ``matplotlib.figure.Figure`` (no pyplot state), so this works headless.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from analysis.frequency import FRFCurve
+
+__all__ = ["bode_figure", "save_figure"]
+
+
+def bode_figure(
+    curves: Sequence[FRFCurve],
+    *,
+    title: str | None = None,
+    show_coherence: bool | None = None,
+    styles: Mapping[str, Mapping] | None = None,
+    band_hz: tuple[float, float] | None = None,
+) -> Figure:
+    """Overlay Bode plots of several curves.
+
+    Parameters
+    ----------
+    curves : sequence of FRFCurve
+        Curves to draw; their labels become the legend.
+    title : str, optional
+        Figure title.
+    show_coherence : bool, optional
+        Add a coherence panel; default: if any curve has coherence.
+    styles : mapping, optional
+        ``{label: matplotlib line kwargs}`` overriding the default style of a curve.
+    band_hz : (float, float), optional
+        Shade this frequency band (e.g. Peterka's 0.017–2.23 Hz) on every panel.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Axes in order gain, phase[, coherence]; each curve adds one line per panel it appears in.
+    """
+    curves = list(curves)
+    if not curves or not all(isinstance(c, FRFCurve) for c in curves):
+        raise ValueError("curves must be a non-empty sequence of FRFCurve")
+    labels = [c.label for c in curves]
+    if len(set(labels)) != len(labels):
+        raise ValueError(f"curve labels must be distinct, got {labels}")
+    styles = dict(styles or {})
+    unknown = sorted(set(styles) - set(labels))
+    if unknown:
+        raise ValueError(f"styles given for unknown curve labels {unknown}; labels are {labels}")
+    has_coh = any(c.coherence is not None for c in curves)
+    if show_coherence is None:
+        show_coherence = has_coh
+    n_rows = 3 if show_coherence else 2
+    fig = Figure(figsize=(7.0, 2.6 * n_rows), layout="constrained")
+    axes = fig.subplots(n_rows, 1, sharex=True)
+    ax_gain, ax_phase = axes[0], axes[1]
+    for c in curves:
+        style = {"marker": "o", "markersize": 3, "linestyle": "none"} if c.coherence is not None else {}
+        style.update(styles.get(c.label, {}))
+        style.setdefault("label", c.label)
+        (line,) = ax_gain.semilogx(c.freq_hz, c.gain_db, **style)
+        style["color"] = line.get_color()
+        ax_phase.semilogx(c.freq_hz, c.phase_deg, **style)
+        if show_coherence and c.coherence is not None:
+            axes[2].semilogx(c.freq_hz, c.coherence, **style)
+    ax_gain.set_ylabel("gain (dB)")
+    ax_phase.set_ylabel("phase (deg)")
+    if show_coherence:
+        axes[2].set_ylabel("coherence")
+        axes[2].set_ylim(0.0, 1.05)
+    axes[-1].set_xlabel("frequency (Hz)")
+    if band_hz is not None:
+        lo, hi = (float(x) for x in band_hz)
+        if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
+            raise ValueError(f"band_hz must be (low, high) with 0 < low < high, got {band_hz!r}")
+        for ax in axes:
+            ax.axvspan(lo, hi, color="0.92", zorder=0)
+    for ax in axes:
+        ax.grid(True, which="both", alpha=0.3)
+    ax_gain.legend(loc="best", fontsize="small")
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def save_figure(fig: Figure, path_stem) -> tuple[Path, Path]:
+    """Save ``fig`` as ``<path_stem>.png`` and ``<path_stem>.svg``; return both paths.
+
+    ``path_stem`` must not carry a suffix; its directory must exist.
+    """
+    if not isinstance(fig, Figure):
+        raise ValueError(f"fig must be a matplotlib Figure, got {type(fig).__name__}")
+    stem = Path(path_stem)
+    if stem.suffix:
+        raise ValueError(f"path_stem must have no suffix (PNG and SVG are both written), got {str(stem)!r}")
+    if not stem.parent.is_dir():
+        raise ValueError(f"directory {str(stem.parent)!r} does not exist")
+    png, svg = stem.with_suffix(".png"), stem.with_suffix(".svg")
+    fig.savefig(png, dpi=150)
+    fig.savefig(svg)
+    return png, svg

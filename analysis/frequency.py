@@ -1,0 +1,513 @@
+"""Frequency responses: the common curve type, the empirical estimator, comparisons, tables and margins.
+
+Compute only; plotting is in :mod:`analysis.bode`.
+
+* :class:`FRFCurve` — a labelled complex frequency response (output/input) at given frequencies, with
+  optional coherence. Model curves come from :func:`curve_from_frd` / :func:`curve_from_system`; empirical
+  ones from :func:`estimate_frequency_response`.
+* :func:`estimate_frequency_response` — gain, phase and coherence of a sampled output ``y(t)`` relative to
+  the sampled input ``u(t)`` for the stimuli of :mod:`analysis.stimulus`:
+
+  - periodic stimuli (:class:`~analysis.stimulus.PRTS`, :class:`~analysis.stimulus.Multisine`): the record
+    is cut into whole cycles from its first sample, the first ``discard_cycles`` are dropped, and each
+    remaining cycle's DFT is taken at the excited harmonics (exact, leakage-free for a periodic steady
+    state). With ``U_c, Y_c`` the DFT values of cycle ``c``::
+
+        H = sum_c conj(U_c) Y_c / sum_c |U_c|^2                              (H1 estimate)
+        coherence = |sum_c conj(U_c) Y_c|^2 / (sum_c |U_c|^2 * sum_c |Y_c|^2)
+
+    i.e. the magnitude-squared coherence with the cycles as Welch segments (rectangular window, no
+    overlap). It is 1 when every cycle gives the same ratio and drops as cycle-to-cycle variability (noise,
+    drift, non-stationarity) grows; with K cycles and no true coherence its expected value is about 1/K.
+    With a single analysis cycle it is undefined and returned as NaN.
+  - :class:`~analysis.stimulus.SineSequence`: for every segment, after its transient periods, a least-
+    squares fit of ``a cos + b sin + offset`` at the exact segment frequency over each whole period gives
+    the complex amplitude per period; the periods are then combined as the cycles above.
+
+* :func:`rms_log_gain_error_db`, :func:`rms_phase_error_deg` — RMS differences between two curves on the
+  same frequencies over a band (phase difference wrapped to (-180, 180], so unwrapping branches never
+  matter).
+* :func:`frf_table`, :func:`write_frf_csv` — ``freq_hz`` then ``<label>_gain_db, <label>_phase_deg`` per
+  curve.
+* :func:`loop_margins` — gain/phase/stability margins of a loop transfer, with its open-loop right-half-
+  plane poles and the closed loop's stability.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import control
+import numpy as np
+
+from analysis.stimulus import PRTS, Multisine, SineSequence
+
+__all__ = [
+    "FRFCurve",
+    "curve_from_frd",
+    "curve_from_system",
+    "estimate_frequency_response",
+    "frf_table",
+    "loop_margins",
+    "rms_log_gain_error_db",
+    "rms_phase_error_deg",
+    "unwrap_phase_deg",
+    "write_frf_csv",
+]
+
+_LABEL_RE = re.compile(r"^[A-Za-z0-9_.+-]+$")
+_MIN_SAMPLES_PER_PERIOD = 8
+
+
+def unwrap_phase_deg(response, anchor_deg: float = 0.0) -> np.ndarray:
+    """Phase of a complex response along frequency (degrees), unwrapped and anchored.
+
+    The phase is unwrapped along the array (frequencies must be increasing and fine enough that the true
+    phase changes by less than 180° between neighbours), then shifted by a multiple of 360° so that the
+    first value lies in ``(anchor_deg - 180, anchor_deg + 180]``.
+    """
+    h = np.asarray(response, dtype=complex)
+    if h.ndim != 1:
+        raise ValueError(f"response must be 1-D, got shape {h.shape}")
+    ph = np.degrees(np.unwrap(np.angle(h)))
+    if ph.size:
+        shift = 360.0 * np.ceil((ph[0] - anchor_deg - 180.0) / 360.0)
+        ph = ph - shift
+    return ph
+
+
+@dataclass(frozen=True)
+class FRFCurve:
+    """A labelled frequency response (complex output/input ratio) at strictly increasing frequencies.
+
+    Parameters
+    ----------
+    label : str
+        Short name, used in tables and legends (letters, digits, ``_ . + -``).
+    freq_hz : array_like
+        Strictly increasing frequencies (Hz), > 0.
+    response : array_like of complex
+        Output/input ratio at each frequency (e.g. rad/rad).
+    coherence : array_like, optional
+        Magnitude-squared coherence in [0, 1] (NaN where undefined); empirical curves only.
+    input_amplitude : array_like, optional
+        Amplitude of the input sinusoid at each frequency (input unit); empirical curves only.
+    n_averages : int, optional
+        Number of cycles/periods averaged (empirical curves).
+    method : str
+        How the curve was obtained (e.g. ``"model"``, ``"prts-cycle-average"``).
+    """
+
+    label: str
+    freq_hz: np.ndarray
+    response: np.ndarray
+    coherence: np.ndarray | None = None
+    input_amplitude: np.ndarray | None = None
+    n_averages: int | None = None
+    method: str = "model"
+
+    def __post_init__(self):
+        if not isinstance(self.label, str) or not _LABEL_RE.match(self.label):
+            raise ValueError(
+                f"label must be a non-empty string of letters, digits, _ . + -; got {self.label!r}"
+            )
+        f = np.asarray(self.freq_hz, dtype=float)
+        h = np.asarray(self.response, dtype=complex)
+        if f.ndim != 1 or f.size == 0 or h.shape != f.shape:
+            raise ValueError(
+                f"freq_hz {f.shape} and response {h.shape} must be 1-D of the same non-zero length"
+            )
+        if not np.all(np.isfinite(f)) or np.any(f <= 0) or np.any(np.diff(f) <= 0):
+            raise ValueError(f"freq_hz must be finite, > 0 and strictly increasing (curve {self.label!r})")
+        if not np.all(np.isfinite(h)):
+            raise ValueError(
+                f"response of curve {self.label!r} has non-finite values at {f[~np.isfinite(h)][:3]} Hz"
+            )
+        object.__setattr__(self, "freq_hz", f)
+        object.__setattr__(self, "response", h)
+        for name in ("coherence", "input_amplitude"):
+            v = getattr(self, name)
+            if v is not None:
+                v = np.asarray(v, dtype=float)
+                if v.shape != f.shape:
+                    raise ValueError(f"{name} must have the shape of freq_hz {f.shape}, got {v.shape}")
+                object.__setattr__(self, name, v)
+
+    @property
+    def gain(self) -> np.ndarray:
+        """``|H|`` (output unit per input unit)."""
+        return np.abs(self.response)
+
+    @property
+    def gain_db(self) -> np.ndarray:
+        """``20 log10 |H|`` (dB)."""
+        return 20.0 * np.log10(self.gain)
+
+    @property
+    def phase_deg(self) -> np.ndarray:
+        """Unwrapped phase (degrees), the lowest frequency in (-180, 180] (see :func:`unwrap_phase_deg`)."""
+        return unwrap_phase_deg(self.response)
+
+    def in_band(self, band_hz: tuple[float, float]) -> FRFCurve:
+        """The part of the curve with ``band_hz[0] <= f <= band_hz[1]``."""
+        mask = _band_mask(self.freq_hz, band_hz)
+
+        def sub(v):
+            return None if v is None else v[mask]
+
+        return FRFCurve(
+            self.label,
+            self.freq_hz[mask],
+            self.response[mask],
+            sub(self.coherence),
+            sub(self.input_amplitude),
+            self.n_averages,
+            self.method,
+        )
+
+
+def curve_from_frd(frd: control.FrequencyResponseData, label: str, output=0, input=0) -> FRFCurve:  # noqa: A002
+    """:class:`FRFCurve` of one output/input pair of a ``control.FrequencyResponseData``.
+
+    ``output`` and ``input`` are indices or signal names.
+    """
+    if not isinstance(frd, control.FrequencyResponseData):
+        raise ValueError(f"frd must be a control.FrequencyResponseData, got {type(frd).__name__}")
+    i = _signal_index(frd.output_labels, output, "output")
+    j = _signal_index(frd.input_labels, input, "input")
+    return FRFCurve(label, frd.omega / (2.0 * np.pi), frd.complex[i, j, :])
+
+
+def curve_from_system(sys: control.LTI, freq_hz, label: str, output=0, input=0) -> FRFCurve:  # noqa: A002
+    """:class:`FRFCurve` of a python-control LTI system evaluated at ``freq_hz`` (Hz)."""
+    if not isinstance(sys, control.LTI):
+        raise ValueError(f"sys must be a python-control LTI system, got {type(sys).__name__}")
+    f = np.asarray(freq_hz, dtype=float)
+    if f.ndim != 1 or f.size == 0 or not np.all(np.isfinite(f)) or np.any(f <= 0) or np.any(np.diff(f) <= 0):
+        raise ValueError("freq_hz must be a non-empty, finite, positive, strictly increasing 1-D array")
+    i = _signal_index(sys.output_labels, output, "output")
+    j = _signal_index(sys.input_labels, input, "input")
+    resp = control.frequency_response(sys, 2.0 * np.pi * f, squeeze=False)
+    return FRFCurve(label, f, resp.complex[i, j, :])
+
+
+def _signal_index(labels: Sequence[str], key, kind: str) -> int:
+    if isinstance(key, str):
+        if key not in labels:
+            raise ValueError(f"unknown {kind} {key!r}; available: {list(labels)}")
+        return list(labels).index(key)
+    if isinstance(key, bool) or not isinstance(key, (int, np.integer)) or not 0 <= key < len(labels):
+        raise ValueError(f"{kind} index must be in 0..{len(labels) - 1}, got {key!r}")
+    return int(key)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Empirical estimation
+# ---------------------------------------------------------------------------------------------------------
+
+
+def _check_record(t, u, y) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    arrays = {}
+    for name, v in (("t", t), ("u", u), ("y", y)):
+        a = np.asarray(v, dtype=float)
+        if a.ndim != 1:
+            raise ValueError(f"{name} must be 1-D, got shape {a.shape}")
+        bad = ~np.isfinite(a)
+        if np.any(bad):
+            i = int(np.flatnonzero(bad)[0])
+            raise ValueError(f"{name} has a non-finite value ({a[i]!r}) at index {i}")
+        arrays[name] = a
+    t, u, y = arrays["t"], arrays["u"], arrays["y"]
+    if not (t.size == u.size == y.size):
+        raise ValueError(f"t, u and y must have the same length, got {t.size}, {u.size}, {y.size}")
+    if t.size < 2:
+        raise ValueError(f"need at least 2 samples, got {t.size}")
+    dt = (t[-1] - t[0]) / (t.size - 1)
+    steps = np.diff(t)
+    if not dt > 0 or np.any(steps <= 0):
+        i = int(np.flatnonzero(steps <= 0)[0]) if np.any(steps <= 0) else 0
+        raise ValueError(f"t must be strictly increasing; t[{i}]={t[i]!r}, t[{i + 1}]={t[i + 1]!r}")
+    dev = np.abs(steps - dt)
+    if np.max(dev) > 1e-6 * dt:
+        i = int(np.argmax(dev))
+        raise ValueError(
+            f"t must be uniformly sampled: step {i} is {steps[i]!r} s but the mean step is {dt!r} s"
+            " (resample to a uniform grid first)"
+        )
+    return t, u, y, float(dt)
+
+
+def _combine(uc: np.ndarray, yc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """H1 estimate and magnitude-squared coherence from per-cycle complex amplitudes (cycles x freqs)."""
+    suu = np.sum(np.abs(uc) ** 2, axis=0)
+    syy = np.sum(np.abs(yc) ** 2, axis=0)
+    suy = np.sum(np.conj(uc) * yc, axis=0)
+    h = suy / suu
+    if uc.shape[0] < 2:
+        coh = np.full(h.shape, np.nan)
+    else:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            coh = np.abs(suy) ** 2 / (suu * syy)
+    return h, coh
+
+
+def _estimate_periodic(t, u, y, dt, stimulus, discard_cycles, max_freq_hz, label) -> FRFCurve:
+    if discard_cycles is None:
+        discard_cycles = 1
+    if (
+        isinstance(discard_cycles, bool)
+        or not isinstance(discard_cycles, (int, np.integer))
+        or discard_cycles < 0
+    ):
+        raise ValueError(f"discard_cycles must be an integer >= 0, got {discard_cycles!r}")
+    period = stimulus.period_s
+    spc_f = period / dt
+    spc = int(round(spc_f))
+    if abs(spc_f - spc) > 1e-6 * spc_f:
+        raise ValueError(
+            f"the stimulus period {period!r} s is not an integer number of samples at dt={dt!r} s"
+            f" ({spc_f:.6f}); choose dt so that period/dt is an integer"
+        )
+    n_total = t.size // spc
+    n_cycles = n_total - discard_cycles
+    if n_cycles < 1:
+        raise ValueError(
+            f"the record ({t.size * dt:.6g} s) holds {n_total} whole cycle(s) of {period:g} s; discarding"
+            f" {discard_cycles} leaves none (need at least {discard_cycles + 1})"
+        )
+    k = stimulus.excited_harmonics(max_freq_hz)
+    if np.max(k) >= spc / 2:
+        raise ValueError(
+            f"harmonic {int(np.max(k))} ({np.max(k) / period:.4g} Hz) is at or above the Nyquist frequency"
+            f" {0.5 / dt:.4g} Hz of the record; lower max_freq_hz or sample faster"
+        )
+    seg = slice(discard_cycles * spc, (discard_cycles + n_cycles) * spc)
+    uc = np.fft.rfft(u[seg].reshape(n_cycles, spc), axis=1)[:, k]
+    yc = np.fft.rfft(y[seg].reshape(n_cycles, spc), axis=1)[:, k]
+    amp_u = 2.0 * np.abs(np.mean(uc, axis=0)) / spc
+    if np.any(amp_u == 0.0):
+        raise ValueError(f"the input u has no component at {(k[amp_u == 0] / period)[:3]} Hz")
+    h, coh = _combine(uc, yc)
+    method = "prts-cycle-average" if isinstance(stimulus, PRTS) else "multisine-cycle-average"
+    return FRFCurve(label, k / period, h, coh, amp_u, n_cycles, method)
+
+
+def _estimate_sine_sequence(t, u, y, dt, stimulus: SineSequence, max_freq_hz, label) -> FRFCurve:
+    rows = []
+    t0 = t[0]
+    for f, a, b in stimulus.analysis_windows():
+        if max_freq_hz is not None and f > max_freq_hz:
+            continue
+        if f * dt * _MIN_SAMPLES_PER_PERIOD > 1.0:
+            raise ValueError(
+                f"{f:g} Hz has only {1.0 / (f * dt):.3g} samples per period at dt={dt!r} s; need at least"
+                f" {_MIN_SAMPLES_PER_PERIOD}"
+            )
+        if a < t0 - 1e-9 * dt or b > t[-1] + dt * (1 + 1e-9):
+            raise ValueError(
+                f"the record [{t0:g}, {t[-1]:g}] s does not cover the analysis window [{a:g}, {b:g}] s of the"
+                f" {f:g} Hz segment"
+            )
+        uc, yc = [], []
+        for j in range(stimulus.analysis_periods):
+            lo, hi = a + j / f, a + (j + 1) / f
+            i0 = max(0, math.ceil((lo - t0) / dt - 1e-9))
+            i1 = min(t.size, math.ceil((hi - t0) / dt - 1e-9))
+            tt = t[i0:i1]
+            x = np.column_stack([np.cos(2 * np.pi * f * tt), np.sin(2 * np.pi * f * tt), np.ones_like(tt)])
+            coef, *_ = np.linalg.lstsq(x, np.column_stack([u[i0:i1], y[i0:i1]]), rcond=None)
+            uc.append(coef[0, 0] - 1j * coef[1, 0])
+            yc.append(coef[0, 1] - 1j * coef[1, 1])
+        uc_a, yc_a = np.array(uc)[:, None], np.array(yc)[:, None]
+        if np.all(uc_a == 0):
+            raise ValueError(f"the input u has no component at {f:g} Hz")
+        h, coh = _combine(uc_a, yc_a)
+        rows.append((f, h[0], coh[0], abs(np.mean(uc_a))))
+    if not rows:
+        raise ValueError(f"no segment frequency at or below max_freq_hz={max_freq_hz!r}")
+    rows.sort(key=lambda r: r[0])
+    f, h, coh, amp = (np.array(c) for c in zip(*rows, strict=True))
+    return FRFCurve(label, f, h, coh, amp, stimulus.analysis_periods, "sine-sequence-fit")
+
+
+def estimate_frequency_response(
+    t,
+    u,
+    y,
+    stimulus: PRTS | Multisine | SineSequence,
+    *,
+    discard_cycles: int | None = None,
+    max_freq_hz: float | None = None,
+    label: str = "empirical",
+) -> FRFCurve:
+    """Empirical frequency response of ``y`` relative to ``u`` at the stimulus frequencies.
+
+    Parameters
+    ----------
+    t : array_like
+        Uniformly spaced, strictly increasing sample times (s).
+    u : array_like
+        Input samples (e.g. platform angle, rad), same length as ``t``.
+    y : array_like
+        Output samples (e.g. body angle, rad), same length as ``t``.
+    stimulus : PRTS, Multisine or SineSequence
+        The stimulus that produced ``u`` (it fixes the frequencies and the cycle/segment layout). For a
+        periodic stimulus, ``period_s / dt`` must be an integer; cycles are counted from ``t[0]``. For a
+        sine sequence, ``t`` is on the stimulus time base (segment 0 starts at ``t = 0``).
+    discard_cycles : int, optional
+        Periodic stimuli only: whole cycles dropped at the start as transient (default 1). A sine sequence
+        carries its own ``transient_periods``; passing ``discard_cycles`` with one is an error.
+    max_freq_hz : float, optional
+        Highest frequency reported (default: the stimulus's own analysis band; all segments for a sine
+        sequence).
+    label : str
+        Label of the returned curve.
+
+    Returns
+    -------
+    FRFCurve
+        ``response`` = H1 estimate (output unit per input unit), ``coherence`` (NaN if only one cycle or
+        period is analysed), ``input_amplitude`` and ``n_averages``.
+    """
+    t, u, y, dt = _check_record(t, u, y)
+    if max_freq_hz is not None:
+        mf = float(max_freq_hz)
+        if not (math.isfinite(mf) and mf > 0):
+            raise ValueError(f"max_freq_hz must be finite and > 0, got {max_freq_hz!r}")
+    if isinstance(stimulus, (PRTS, Multisine)):
+        return _estimate_periodic(t, u, y, dt, stimulus, discard_cycles, max_freq_hz, label)
+    if isinstance(stimulus, SineSequence):
+        if discard_cycles is not None:
+            raise ValueError(
+                "discard_cycles does not apply to a SineSequence; its transient_periods set what is discarded"
+            )
+        return _estimate_sine_sequence(t, u, y, dt, stimulus, max_freq_hz, label)
+    raise ValueError(f"stimulus must be a PRTS, Multisine or SineSequence, got {type(stimulus).__name__}")
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Comparison, tables
+# ---------------------------------------------------------------------------------------------------------
+
+
+def _band_mask(freq_hz: np.ndarray, band_hz) -> np.ndarray:
+    if band_hz is None:
+        return np.ones(freq_hz.shape, dtype=bool)
+    lo, hi = (float(x) for x in band_hz)
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0 <= lo < hi):
+        raise ValueError(f"band_hz must be (low, high) with 0 <= low < high, got {band_hz!r}")
+    mask = (freq_hz >= lo * (1 - 1e-12)) & (freq_hz <= hi * (1 + 1e-12))
+    if not np.any(mask):
+        raise ValueError(
+            f"no frequency in band {band_hz!r} Hz (curve spans {freq_hz[0]:g}..{freq_hz[-1]:g} Hz)"
+        )
+    return mask
+
+
+def _ratio(curve: FRFCurve, reference: FRFCurve, band_hz) -> np.ndarray:
+    for name, c in (("curve", curve), ("reference", reference)):
+        if not isinstance(c, FRFCurve):
+            raise ValueError(f"{name} must be an FRFCurve, got {type(c).__name__}")
+    if curve.freq_hz.shape != reference.freq_hz.shape or not np.allclose(
+        curve.freq_hz, reference.freq_hz, rtol=1e-9, atol=0.0
+    ):
+        raise ValueError(
+            f"curves {curve.label!r} and {reference.label!r} are on different frequencies; evaluate the"
+            " reference at curve.freq_hz"
+        )
+    mask = _band_mask(curve.freq_hz, band_hz)
+    return curve.response[mask] / reference.response[mask]
+
+
+def rms_log_gain_error_db(curve: FRFCurve, reference: FRFCurve, band_hz=None) -> float:
+    """RMS of ``20 log10(|H| / |H_ref|)`` (dB) over ``band_hz = (low, high)`` (inclusive; default all)."""
+    r = _ratio(curve, reference, band_hz)
+    return float(np.sqrt(np.mean((20.0 * np.log10(np.abs(r))) ** 2)))
+
+
+def rms_phase_error_deg(curve: FRFCurve, reference: FRFCurve, band_hz=None) -> float:
+    """RMS of the phase difference ``angle(H / H_ref)`` wrapped to (-180, 180] (degrees) over ``band_hz``."""
+    r = _ratio(curve, reference, band_hz)
+    return float(np.sqrt(np.mean(np.degrees(np.angle(r)) ** 2)))
+
+
+def frf_table(curves: Sequence[FRFCurve], *, include_coherence: bool = False) -> tuple[list[str], list[list]]:
+    """Header and rows of a gain/phase table of curves sharing their frequencies.
+
+    Columns: ``freq_hz``, then ``<label>_gain_db`` and ``<label>_phase_deg`` per curve (and
+    ``<label>_coherence`` for curves that have one, if ``include_coherence``). Phases are the curves'
+    unwrapped :attr:`FRFCurve.phase_deg`.
+    """
+    curves = list(curves)
+    if not curves:
+        raise ValueError("need at least one curve")
+    labels = [c.label for c in curves]
+    if len(set(labels)) != len(labels):
+        raise ValueError(f"curve labels must be distinct, got {labels}")
+    f = curves[0].freq_hz
+    for c in curves[1:]:
+        if c.freq_hz.shape != f.shape or not np.allclose(c.freq_hz, f, rtol=1e-9, atol=0.0):
+            raise ValueError(f"curve {c.label!r} is not on the frequencies of {curves[0].label!r}")
+    header = ["freq_hz"]
+    columns = [f]
+    for c in curves:
+        header += [f"{c.label}_gain_db", f"{c.label}_phase_deg"]
+        columns += [c.gain_db, c.phase_deg]
+        if include_coherence and c.coherence is not None:
+            header.append(f"{c.label}_coherence")
+            columns.append(c.coherence)
+    rows = [[float(col[i]) for col in columns] for i in range(f.size)]
+    return header, rows
+
+
+def write_frf_csv(path, curves: Sequence[FRFCurve], *, include_coherence: bool = False) -> Path:
+    """Write :func:`frf_table` to a CSV file (full float precision) and return its path."""
+    header, rows = frf_table(curves, include_coherence=include_coherence)
+    path = Path(path)
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        w.writerows([[repr(x) for x in row] for row in rows])
+    return path
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Stability margins
+# ---------------------------------------------------------------------------------------------------------
+
+
+def loop_margins(loop: control.LTI) -> dict:
+    """Stability margins of a SISO loop transfer ``L`` (closed loop ``L / (1 + L)``), JSON-serializable.
+
+    Returns every gain crossover and phase crossover found by ``control.stability_margins`` (so a loop
+    that is unstable for lower gains shows a gain margin below 1, i.e. negative in dB), the stability
+    margin (minimum distance of the Nyquist curve to -1), the number of open-loop poles in the right half
+    plane, and whether ``feedback(L, 1)`` is stable. Frequencies in Hz, phases in degrees.
+    """
+    if not isinstance(loop, (control.StateSpace, control.TransferFunction)) or not loop.issiso():
+        raise ValueError(f"loop must be a SISO StateSpace or TransferFunction, got {loop!r:.80}")
+    if not loop.isctime():
+        raise ValueError("loop must be a continuous-time system")
+    gm, pm, sm, wpc, wgc, wms = control.stability_margins(loop, returnall=True)
+    gm, pm, sm = (np.atleast_1d(np.asarray(x, dtype=float)) for x in (gm, pm, sm))
+    wpc, wgc, wms = (np.atleast_1d(np.asarray(x, dtype=float)) for x in (wpc, wgc, wms))
+    ol = control.poles(loop)
+    cl = control.poles(control.feedback(loop, 1))
+    i_sm = int(np.argmin(sm)) if sm.size else None
+    return {
+        "gain_margins": gm.tolist(),
+        "gain_margins_db": (20.0 * np.log10(gm)).tolist(),
+        "phase_crossover_hz": (wpc / (2 * np.pi)).tolist(),
+        "phase_margins_deg": pm.tolist(),
+        "gain_crossover_hz": (wgc / (2 * np.pi)).tolist(),
+        "stability_margin": None if i_sm is None else float(sm[i_sm]),
+        "stability_margin_freq_hz": None if i_sm is None else float(wms[i_sm] / (2 * np.pi)),
+        "open_loop_rhp_poles": int(np.sum(ol.real > 0)),
+        "closed_loop_stable": bool(np.all(cl.real < 0)),
+        "closed_loop_max_real_pole": float(np.max(cl.real)),
+    }

@@ -1,0 +1,822 @@
+"""Peterka's independent-channel (IC) model of human stance, proprioception only, in python-control.
+
+The model is the linear feedback loop Peterka used to describe body sway evoked by support-surface
+(platform) tilts: an inverted-pendulum body, a PD neural controller with a time delay, low-pass *positive*
+torque feedback, and passive ankle stiffness and damping. It is the reference against which the synthetic
+nervous system (SNS) closed loop is compared before optimization. ``docs/peterka.md`` derives everything
+below; this docstring is the short version.
+
+Signals and sign conventions (all angles in rad, torques in N·m, positive in the same rotational sense)
+------------------------------------------------------------------------------------------------------
+``theta_ss``  platform (support-surface) angle, the input.
+``theta_b``   body angle from the gravitational vertical (absolute).
+``theta_a``   ankle angle ``theta_b - theta_ss`` (body relative to the feet; what proprioception senses).
+``T_c``       corrective ankle torque, positive when it opposes a positive body lean. The body obeys
+              ``J theta_b'' = m g h theta_b - T_c`` (linearized), i.e. ``theta_b = B(s) (-T_c)`` with
+              ``B(s) = 1 / (J s^2 - m g h)``.
+
+Blocks (s is the Laplace variable)::
+
+    e      = W_P theta_a + (1 - W_P) theta_b + sigma TF(s) T_fb      sensory orientation error (rad)
+    T_act  = NC(s) e^(-s tau_d) [A(s)] e                             active torque; NC = K_P + K_D s
+    T_pas  = MT(s) theta_a                                           passive torque; MT = K_pas + B_pas s
+    T_c    = T_act + T_pas
+    TF(s)  = K_T / (T_T s + 1)                                       torque feedback (rad per N·m)
+
+``T_fb`` is the corrective torque ``T_c`` (default; Peterka's table: "gain factor converting corrective
+torque to position error"; Pasma et al.: total ankle torque from force sensors) or, optionally, the active
+torque only. ``A(s) = w0^2 / (s^2 + 2 beta w0 s + w0^2)`` is optional muscle activation dynamics (not
+part of Peterka's structure; Pasma et al. identified their parameters with it). ``W_P = 1`` is the
+vestibular-loss, eyes-closed case studied here.
+
+Torque-feedback sign: ``sigma = +1`` ("positive torque feedback"). With it the local loop
+e -> NC -> T -> TF -> e has positive gain ``K_P K_T`` at DC; at ``K_P K_T = 1`` it turns the PD controller
+into PD plus integral action and the body follows the platform exactly at DC (gain 1), and for any
+``K_P K_T > 0`` it moves the DC gain of ``theta_b / theta_ss`` from ``(K_P + K_pas)/(K_P + K_pas - m g h)``
+(> 1 without torque feedback) towards 1. ``sigma = -1`` does the opposite (and destabilizes the default
+parameters). ``sigma = -1`` is accepted only so that this can be checked.
+
+Representations
+---------------
+* exact delay, frequency domain: :func:`closed_loop_frequency_response`, :func:`loop_frequency_response`
+  (complex arithmetic at ``s = j omega``; returned as ``control.FrequencyResponseData``);
+* Padé delay, time domain: :func:`closed_loop_system`, :func:`loop_transfer_system`
+  (``control.StateSpace`` assembled from the block equations; delay from ``control.pade``).
+
+The torque response ``T_c / theta_ss`` is improper whenever ``B_pas > 0`` (or ``K_D > 0`` without
+activation dynamics): a platform *velocity* produces torque instantly through the passive damper. It
+therefore exists exactly in the frequency domain and, in the time domain, only in the two-input form of
+:func:`closed_loop_system` (``platform_velocity_input=True``).
+
+The body's mass, COM height, inertia and gravity are arguments (:class:`BodyParameters`): they come from
+the Modelica plant's metadata and are not retyped here. The literature parameter sets are data
+(:data:`PASMA_2017`, :data:`PASMA_2017_JNER`), scaled to a body by :func:`scaled_peterka_model`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field, replace
+from typing import Literal
+
+import control
+import numpy as np
+import scipy.linalg
+
+__all__ = [
+    "ActivationDynamics",
+    "BodyParameters",
+    "ControllerParameters",
+    "LITERATURE_SETS",
+    "LiteratureParameterSet",
+    "OUTPUT_NAMES",
+    "PASMA_2017",
+    "PASMA_2017_JNER",
+    "PeterkaModel",
+    "closed_loop_frequency_response",
+    "closed_loop_system",
+    "loop_frequency_response",
+    "loop_transfer_system",
+    "scaled_peterka_model",
+]
+
+#: Output names of the closed loop, in this order everywhere: body angle (rad), ankle angle (rad),
+#: corrective ankle torque (N·m).
+OUTPUT_NAMES = ("body_angle", "ankle_angle", "ankle_torque")
+INPUT_NAME = "platform_angle"
+VELOCITY_INPUT_NAME = "platform_velocity"
+
+DEFAULT_PADE_ORDER = 6
+TorqueFeedbackSource = Literal["corrective", "active"]
+
+
+def _check_finite(name: str, value, *, positive: bool = False, nonnegative: bool = False) -> float:
+    """Return ``value`` as a float after checking it is a finite real number (and its sign)."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a real number, got {value!r}") from None
+    if not math.isfinite(x):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    if positive and not x > 0.0:
+        raise ValueError(f"{name} must be > 0, got {value!r}")
+    if nonnegative and not x >= 0.0:
+        raise ValueError(f"{name} must be >= 0, got {value!r}")
+    return x
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Parameters
+# ---------------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class BodyParameters:
+    """Rigid inverted-pendulum body pinned at the ankle.
+
+    Parameters
+    ----------
+    mass_kg : float
+        Body mass above the ankle joint (kg).
+    com_height_m : float
+        Height of the centre of mass above the ankle axis (m).
+    inertia_kg_m2 : float
+        Moment of inertia about the ankle axis (kg·m²). Must be at least ``mass_kg * com_height_m**2``
+        (parallel-axis theorem for a rigid body whose COM is at that distance from the axis).
+    gravity_m_s2 : float
+        Magnitude of the gravitational acceleration (m/s², positive).
+    """
+
+    mass_kg: float
+    com_height_m: float
+    inertia_kg_m2: float
+    gravity_m_s2: float
+
+    def __post_init__(self):
+        for name in ("mass_kg", "com_height_m", "inertia_kg_m2", "gravity_m_s2"):
+            object.__setattr__(self, name, _check_finite(name, getattr(self, name), positive=True))
+        point_mass = self.mass_kg * self.com_height_m**2
+        if self.inertia_kg_m2 < point_mass * (1.0 - 1e-12):
+            raise ValueError(
+                f"inertia_kg_m2={self.inertia_kg_m2!r} is below m*h^2={point_mass:.6g} kg·m², impossible"
+                " for a rigid body whose centre of mass is com_height_m above the ankle axis"
+            )
+
+    @property
+    def gravitational_stiffness(self) -> float:
+        """``m g h`` (N·m/rad): the destabilizing gravity torque per radian of lean."""
+        return self.mass_kg * self.gravity_m_s2 * self.com_height_m
+
+    @property
+    def falling_time_constant_s(self) -> float:
+        """``sqrt(J / (m g h))`` (s): time constant of the unstable pole of the uncontrolled body."""
+        return math.sqrt(self.inertia_kg_m2 / self.gravitational_stiffness)
+
+
+@dataclass(frozen=True)
+class ActivationDynamics:
+    """Second-order muscle activation dynamics ``A(s) = w0^2 / (s^2 + 2 beta w0 s + w0^2)`` (unit DC gain).
+
+    Parameters
+    ----------
+    natural_frequency_rad_s : float
+        ``w0`` (rad/s), > 0.
+    damping_ratio : float
+        ``beta`` (dimensionless), > 0.
+    """
+
+    natural_frequency_rad_s: float
+    damping_ratio: float
+
+    def __post_init__(self):
+        for name in ("natural_frequency_rad_s", "damping_ratio"):
+            object.__setattr__(self, name, _check_finite(name, getattr(self, name), positive=True))
+
+
+@dataclass(frozen=True)
+class ControllerParameters:
+    """Neural-controller, torque-feedback, passive and sensory-weight parameters of the IC model.
+
+    Parameters
+    ----------
+    kp_nm_per_rad : float
+        Proportional gain ``K_P`` (N·m/rad), >= 0.
+    kd_nms_per_rad : float
+        Derivative gain ``K_D`` (N·m·s/rad), >= 0.
+    delay_s : float
+        Feedback time delay ``tau_d`` (s), >= 0.
+    kt_rad_per_nm : float
+        Torque-feedback gain ``K_T`` (rad/(N·m)), >= 0; 0 removes the torque feedback.
+    tt_s : float
+        Torque-feedback low-pass time constant ``T_T`` (s), > 0.
+    kpas_nm_per_rad : float
+        Passive (intrinsic) stiffness ``K_pas`` (N·m/rad), >= 0.
+    bpas_nms_per_rad : float
+        Passive (intrinsic) damping ``B_pas`` (N·m·s/rad), >= 0.
+    proprioceptive_weight : float
+        ``W_P`` in [0, 1]; the vestibular weight is ``1 - W_P`` (surface tilt, eyes closed). 1 means
+        proprioception only (vestibular loss).
+    """
+
+    kp_nm_per_rad: float
+    kd_nms_per_rad: float
+    delay_s: float
+    kt_rad_per_nm: float
+    tt_s: float
+    kpas_nm_per_rad: float
+    bpas_nms_per_rad: float
+    proprioceptive_weight: float = 1.0
+
+    def __post_init__(self):
+        for name in (
+            "kp_nm_per_rad",
+            "kd_nms_per_rad",
+            "delay_s",
+            "kt_rad_per_nm",
+            "kpas_nm_per_rad",
+            "bpas_nms_per_rad",
+        ):
+            object.__setattr__(self, name, _check_finite(name, getattr(self, name), nonnegative=True))
+        object.__setattr__(self, "tt_s", _check_finite("tt_s", self.tt_s, positive=True))
+        w = _check_finite("proprioceptive_weight", self.proprioceptive_weight)
+        if not 0.0 <= w <= 1.0:
+            raise ValueError(f"proprioceptive_weight must lie in [0, 1], got {self.proprioceptive_weight!r}")
+        object.__setattr__(self, "proprioceptive_weight", w)
+
+
+@dataclass(frozen=True)
+class LiteratureParameterSet:
+    """One published parameter set of the IC model, with the subject it was identified on.
+
+    ``controller`` holds the values exactly as published (including the published sensory weight);
+    ``unused`` lists published parameters that the model here does not represent.
+    """
+
+    key: str
+    citation: str
+    doi: str
+    url: str
+    table: str
+    subject: BodyParameters
+    controller: ControllerParameters
+    activation: ActivationDynamics | None
+    unused: Mapping[str, float] = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
+
+    def to_record(self) -> dict:
+        """JSON-serializable description of the set (values as published)."""
+        return {
+            "key": self.key,
+            "citation": self.citation,
+            "doi": self.doi,
+            "url": self.url,
+            "table": self.table,
+            "subject": asdict(self.subject),
+            "controller": asdict(self.controller),
+            "activation": None if self.activation is None else asdict(self.activation),
+            "unused": dict(self.unused),
+            "notes": list(self.notes),
+        }
+
+
+#: Pasma et al. 2017, Front Comput Neurosci 11:99, Table 1 ("default value" column).
+PASMA_2017 = LiteratureParameterSet(
+    key="pasma2017",
+    citation=(
+        "Pasma JH, Boonstra TA, van Kordelaar J, Spyropoulou VV, Schouten AC (2017). A sensitivity analysis"
+        " of an inverted pendulum balance control model. Front Comput Neurosci 11:99."
+    ),
+    doi="10.3389/fncom.2017.00099",
+    url="https://pmc.ncbi.nlm.nih.gov/articles/PMC5664365/table/T1",
+    table="Table 1 (default values)",
+    subject=BodyParameters(mass_kg=75.0, com_height_m=0.83, inertia_kg_m2=66.0, gravity_m_s2=9.81),
+    controller=ControllerParameters(
+        kp_nm_per_rad=943.9,
+        kd_nms_per_rad=313.5,
+        delay_s=0.097,
+        kt_rad_per_nm=0.0018,
+        tt_s=17.4,
+        kpas_nm_per_rad=40.5,
+        bpas_nms_per_rad=68.8,
+        proprioceptive_weight=0.8,
+    ),
+    activation=ActivationDynamics(natural_frequency_rad_s=16.8, damping_ratio=0.99),
+    unused={"visual_weight": 0.8},
+    notes=(
+        "Healthy-subject defaults identified with activation dynamics and W_P = 0.8 (support-surface"
+        " rotation); the force feedback is taken from the total corrective ankle torque (the paper's"
+        " Fig. 1).",
+    ),
+)
+
+#: Pasma et al. 2017, J NeuroEng Rehabil, Table 3 (parameters used for simulated data).
+PASMA_2017_JNER = LiteratureParameterSet(
+    key="pasma2017jner",
+    citation=(
+        "Pasma JH, van Kordelaar J, de Kam D, Weerdesteyn V, Schouten AC, van der Kooij H (2017). Assessment"
+        " of the underlying systems involved in standing balance: the additional value of electromyography"
+        " in system identification and parameter estimation. J NeuroEng Rehabil."
+    ),
+    doi="10.1186/s12984-017-0299-x",
+    url="https://jneuroengrehab.biomedcentral.com/articles/10.1186/s12984-017-0299-x/tables/3",
+    table="Table 3 (model parameters used in data simulation)",
+    subject=BodyParameters(mass_kg=70.1, com_height_m=0.99, inertia_kg_m2=80.8, gravity_m_s2=9.81),
+    controller=ControllerParameters(
+        kp_nm_per_rad=908.2,
+        kd_nms_per_rad=591.7,
+        delay_s=0.104,
+        kt_rad_per_nm=0.0018,
+        tt_s=17.4,
+        kpas_nm_per_rad=94.4,
+        bpas_nms_per_rad=10.9,
+        proprioceptive_weight=0.145,
+    ),
+    activation=ActivationDynamics(natural_frequency_rad_s=2.0 * math.pi * 1.48, damping_ratio=1.30),
+    unused={"acceleration_feedback_nms2_per_rad": 89.1},
+    notes=(
+        "The table gives the activation eigenfrequency as f0 = 1.48 Hz; stored here as 2*pi*1.48 rad/s.",
+        "The table does not list g; 9.81 m/s^2 is assumed.",
+        "The acceleration feedback (Ka) is not part of the model implemented here and is ignored.",
+    ),
+)
+
+#: All literature sets by key.
+LITERATURE_SETS: Mapping[str, LiteratureParameterSet] = {s.key: s for s in (PASMA_2017, PASMA_2017_JNER)}
+
+
+@dataclass(frozen=True)
+class PeterkaModel:
+    """A fully specified IC model: body, controller parameters and structural choices.
+
+    Build it with :func:`scaled_peterka_model` (literature values scaled to a body) or directly.
+
+    Parameters
+    ----------
+    body : BodyParameters
+    controller : ControllerParameters
+    activation : ActivationDynamics or None
+        Optional activation dynamics after the delay; ``None`` (Peterka's structure) omits them.
+    torque_feedback_source : {"corrective", "active"}
+        Torque fed to TF: the corrective torque ``T_act + T_pas`` (default) or the active torque only.
+    torque_feedback_sign : {+1, -1}
+        ``+1`` is Peterka's positive torque feedback; ``-1`` exists only to check that convention.
+    provenance : mapping
+        JSON-serializable description of where the numbers came from (set by :func:`scaled_peterka_model`).
+    """
+
+    body: BodyParameters
+    controller: ControllerParameters
+    activation: ActivationDynamics | None = None
+    torque_feedback_source: TorqueFeedbackSource = "corrective"
+    torque_feedback_sign: int = 1
+    provenance: Mapping = field(default_factory=dict)
+
+    def __post_init__(self):
+        if not isinstance(self.body, BodyParameters):
+            raise ValueError(f"body must be a BodyParameters, got {type(self.body).__name__}")
+        if not isinstance(self.controller, ControllerParameters):
+            raise ValueError(
+                f"controller must be a ControllerParameters, got {type(self.controller).__name__}"
+            )
+        if self.activation is not None and not isinstance(self.activation, ActivationDynamics):
+            raise ValueError(
+                f"activation must be an ActivationDynamics or None, got {type(self.activation).__name__}"
+            )
+        if self.torque_feedback_source not in ("corrective", "active"):
+            raise ValueError(
+                "torque_feedback_source must be 'corrective' or 'active',"
+                f" got {self.torque_feedback_source!r}"
+            )
+        if self.torque_feedback_sign not in (1, -1) or isinstance(self.torque_feedback_sign, bool):
+            raise ValueError(f"torque_feedback_sign must be +1 or -1, got {self.torque_feedback_sign!r}")
+
+    def with_controller(self, **changes) -> PeterkaModel:
+        """Copy of the model with some controller parameters replaced (e.g. ``delay_s=0``)."""
+        return replace(self, controller=replace(self.controller, **changes))
+
+    def to_record(self) -> dict:
+        """JSON-serializable record of the model: structure, conventions, parameters and their sources.
+
+        This is the content of ``peterka.json``.
+        """
+        c = self.controller
+        mgh = self.body.gravitational_stiffness
+        return {
+            "model": "Peterka independent-channel model, support-surface tilt input",
+            "structure": {
+                "body": "B(s) = 1/(J s^2 - m g h); theta_b = B(s) * (-T_c)",
+                "sensory_error": "e = W_P*(theta_b - theta_ss) + (1 - W_P)*theta_b + sigma*TF(s)*T_fb",
+                "neural_controller": "NC(s) = K_P + K_D s",
+                "time_delay": "TD(s) = exp(-s tau_d)",
+                "activation_dynamics": (
+                    None if self.activation is None else "A(s) = w0^2/(s^2 + 2 beta w0 s + w0^2)"
+                ),
+                "active_torque": "T_act = NC(s) TD(s) A(s) e" if self.activation else "T_act = NC(s) TD(s) e",
+                "torque_feedback": "TF(s) = K_T/(T_T s + 1)",
+                "torque_feedback_input": (
+                    "T_fb = T_c = T_act + T_pas"
+                    if self.torque_feedback_source == "corrective"
+                    else "T_fb = T_act"
+                ),
+                "torque_feedback_sign": self.torque_feedback_sign,
+                "passive": "T_pas = (K_pas + B_pas s)(theta_b - theta_ss)",
+                "corrective_torque": "T_c = T_act + T_pas",
+                "input": INPUT_NAME,
+                "outputs": list(OUTPUT_NAMES),
+            },
+            "sign_conventions": {
+                "angles": "rad, one rotational sense for theta_b, theta_ss and theta_a = theta_b - theta_ss",
+                "ankle_torque": "corrective torque T_c (N·m), positive when it opposes a positive body lean",
+                "torque_feedback": (
+                    "positive (sigma=+1): the local loop e -> NC -> T -> TF -> e has gain +K_P K_T at DC,"
+                    " which moves the DC gain theta_b/theta_ss towards 1"
+                ),
+            },
+            "body": {**asdict(self.body), "mgh_nm_per_rad": mgh},
+            "parameters": asdict(c),
+            "activation": None if self.activation is None else asdict(self.activation),
+            "normalized": {
+                "kp_over_mgh": c.kp_nm_per_rad / mgh,
+                "kd_over_mgh_s": c.kd_nms_per_rad / mgh,
+                "kpas_over_mgh": c.kpas_nm_per_rad / mgh,
+                "bpas_over_mgh_s": c.bpas_nms_per_rad / mgh,
+                "kt_times_mgh": c.kt_rad_per_nm * mgh,
+                "kp_times_kt": c.kp_nm_per_rad * c.kt_rad_per_nm,
+            },
+            "provenance": dict(self.provenance),
+        }
+
+
+def scaled_peterka_model(
+    body: BodyParameters,
+    source: LiteratureParameterSet | str = PASMA_2017,
+    *,
+    proprioceptive_weight: float = 1.0,
+    include_activation: bool = False,
+    torque_feedback_source: TorqueFeedbackSource = "corrective",
+) -> PeterkaModel:
+    """IC model with a literature parameter set scaled to ``body``.
+
+    ``K_P``, ``K_D``, ``K_pas`` and ``B_pas`` are divided by the source subject's ``m g h`` and multiplied
+    by the body's ``m g h``; ``K_T`` is scaled by the inverse factor (so ``K_P K_T`` is unchanged); the delay,
+    the torque-feedback time constant and the activation dynamics are kept.
+
+    Parameters
+    ----------
+    body : BodyParameters
+        The target body (from the plant's metadata).
+    source : LiteratureParameterSet or str
+        A set from :data:`LITERATURE_SETS` or its key. Default: Pasma et al. 2017 (Front Comput Neurosci).
+    proprioceptive_weight : float
+        ``W_P`` of the model (default 1: proprioception only, vestibular loss). The published weight is
+        kept in the provenance but not used.
+    include_activation : bool
+        Include the source's activation dynamics (default False: Peterka's structure).
+    torque_feedback_source : {"corrective", "active"}
+        See :class:`PeterkaModel`.
+
+    Returns
+    -------
+    PeterkaModel
+    """
+    if isinstance(source, str):
+        if source not in LITERATURE_SETS:
+            raise ValueError(f"unknown literature set {source!r}; expected one of {sorted(LITERATURE_SETS)}")
+        source = LITERATURE_SETS[source]
+    if not isinstance(source, LiteratureParameterSet):
+        raise ValueError(f"source must be a LiteratureParameterSet or its key, got {type(source).__name__}")
+    if not isinstance(body, BodyParameters):
+        raise ValueError(f"body must be a BodyParameters, got {type(body).__name__}")
+    if include_activation and source.activation is None:
+        raise ValueError(f"literature set {source.key!r} has no activation dynamics to include")
+    src = source.controller
+    factor = body.gravitational_stiffness / source.subject.gravitational_stiffness
+    controller = ControllerParameters(
+        kp_nm_per_rad=src.kp_nm_per_rad * factor,
+        kd_nms_per_rad=src.kd_nms_per_rad * factor,
+        delay_s=src.delay_s,
+        kt_rad_per_nm=src.kt_rad_per_nm / factor,
+        tt_s=src.tt_s,
+        kpas_nm_per_rad=src.kpas_nm_per_rad * factor,
+        bpas_nms_per_rad=src.bpas_nms_per_rad * factor,
+        proprioceptive_weight=proprioceptive_weight,
+    )
+    provenance = {
+        "source": source.to_record(),
+        "scaling": {
+            "rule": (
+                "K_P, K_D, K_pas, B_pas multiplied by (m g h)_body / (m g h)_source; K_T divided by it;"
+                " tau_d, T_T and activation dynamics unchanged"
+            ),
+            "mgh_source_nm_per_rad": source.subject.gravitational_stiffness,
+            "mgh_body_nm_per_rad": body.gravitational_stiffness,
+            "factor": factor,
+            "inertia_over_mgh_source_s2": source.subject.inertia_kg_m2
+            / source.subject.gravitational_stiffness,
+            "inertia_over_mgh_body_s2": body.inertia_kg_m2 / body.gravitational_stiffness,
+        },
+        "proprioceptive_weight": {
+            "used": controller.proprioceptive_weight,
+            "published": src.proprioceptive_weight,
+        },
+        "activation_dynamics_included": bool(include_activation),
+    }
+    return PeterkaModel(
+        body=body,
+        controller=controller,
+        activation=source.activation if include_activation else None,
+        torque_feedback_source=torque_feedback_source,
+        torque_feedback_sign=1,
+        provenance=provenance,
+    )
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Exact frequency response (delay as exp(-s tau_d))
+# ---------------------------------------------------------------------------------------------------------
+
+
+def _check_frequencies(freq_hz) -> np.ndarray:
+    f = np.asarray(freq_hz, dtype=float)
+    if f.ndim != 1 or f.size == 0:
+        raise ValueError(f"freq_hz must be a non-empty 1-D array, got shape {f.shape}")
+    if not np.all(np.isfinite(f)):
+        raise ValueError(f"freq_hz must be finite, got {f[~np.isfinite(f)][:3]} among the values")
+    if np.any(f <= 0.0):
+        raise ValueError(f"freq_hz must be > 0, got {f[f <= 0.0][:3]}")
+    if f.size > 1 and np.any(np.diff(f) <= 0.0):
+        i = int(np.argmax(np.diff(f) <= 0.0))
+        raise ValueError(f"freq_hz must be strictly increasing, got {f[i]!r} followed by {f[i + 1]!r}")
+    return f
+
+
+def _loop_coefficients(model: PeterkaModel, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``a(s), b(s)`` with ``T_c = a theta_b - b theta_ss`` (exact delay) at complex ``s``."""
+    c = model.controller
+    sigma = float(model.torque_feedback_sign)
+    kappa = 1.0 if model.torque_feedback_source == "corrective" else 0.0
+    h = (c.kp_nm_per_rad + c.kd_nms_per_rad * s) * np.exp(-s * c.delay_s)
+    if model.activation is not None:
+        w0 = model.activation.natural_frequency_rad_s
+        h = h * w0**2 / (s**2 + 2.0 * model.activation.damping_ratio * w0 * s + w0**2)
+    tf = c.kt_rad_per_nm / (c.tt_s * s + 1.0)
+    mt = c.kpas_nm_per_rad + c.bpas_nms_per_rad * s
+    # T_act = h (theta_b - W_P theta_ss + sigma tf (T_act + kappa T_pas)),  T_pas = mt (theta_b - theta_ss)
+    den = 1.0 - sigma * h * tf
+    a = h * (1.0 + sigma * tf * kappa * mt) / den + mt
+    b = h * (c.proprioceptive_weight + sigma * tf * kappa * mt) / den + mt
+    return a, b
+
+
+def closed_loop_frequency_response(model: PeterkaModel, freq_hz) -> control.FrequencyResponseData:
+    """Closed-loop frequency response from platform angle, with the delay exact.
+
+    Parameters
+    ----------
+    model : PeterkaModel
+    freq_hz : array_like
+        Strictly increasing frequencies (Hz), > 0.
+
+    Returns
+    -------
+    control.FrequencyResponseData
+        Outputs :data:`OUTPUT_NAMES` (body angle / platform angle and ankle angle / platform angle in
+        rad/rad; corrective ankle torque / platform angle in N·m/rad), input ``platform_angle``, frequencies
+        ``omega`` in rad/s. The complex values are in ``.complex`` with shape ``(3, 1, len(freq_hz))``.
+    """
+    f = _check_frequencies(freq_hz)
+    s = 2j * np.pi * f
+    body = model.body
+    a, b = _loop_coefficients(model, s)
+    p_inv = body.inertia_kg_m2 * s**2 - body.gravitational_stiffness
+    g_body = b / (p_inv + a)
+    response = np.stack([g_body, g_body - 1.0, a * g_body - b])[:, np.newaxis, :]
+    return control.frd(
+        response, 2.0 * np.pi * f, inputs=[INPUT_NAME], outputs=list(OUTPUT_NAMES), name="peterka_exact"
+    )
+
+
+def loop_frequency_response(model: PeterkaModel, freq_hz) -> control.FrequencyResponseData:
+    """Loop transfer (return ratio) at the ankle-torque actuator, with the delay exact.
+
+    ``L(s) = a(s) / (J s^2 - m g h)`` where ``T_c = a(s) theta_b`` with the platform still; the closed loop
+    is stable iff ``1 + L(s)`` has no zeros in the right half plane (negative-feedback convention, as in
+    ``control.stability_margins``). ``L`` has the body's unstable pole ``+sqrt(m g h / J)`` and, when the
+    torque-feedback loop alone is unstable (``K_P K_T > 1``), more: count them before reading margins.
+
+    Parameters
+    ----------
+    model : PeterkaModel
+    freq_hz : array_like
+        Strictly increasing frequencies (Hz), > 0.
+
+    Returns
+    -------
+    control.FrequencyResponseData
+        SISO, input ``torque_injection``, output ``loop_return`` (N·m/N·m), ``omega`` in rad/s.
+    """
+    f = _check_frequencies(freq_hz)
+    s = 2j * np.pi * f
+    a, _ = _loop_coefficients(model, s)
+    p_inv = model.body.inertia_kg_m2 * s**2 - model.body.gravitational_stiffness
+    return control.frd(
+        a / p_inv, 2.0 * np.pi * f, inputs=["torque_injection"], outputs=["loop_return"], name="peterka_loop"
+    )
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Padé state space (time domain)
+# ---------------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Assembly:
+    """State-space matrices of the model with inputs [theta_ss, v = d theta_ss/dt, w = torque injection]."""
+
+    a: np.ndarray
+    b: np.ndarray  # columns: theta_ss, v, w
+    c: np.ndarray  # rows: OUTPUT_NAMES
+    d: np.ndarray
+    states: tuple[str, ...]
+
+
+def _pade_block(delay_s: float, order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Balanced state-space realization (A, B, C, D) of the (order, order) Padé approximant of the delay."""
+    if delay_s == 0.0:
+        return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), 1.0
+    num, den = control.pade(delay_s, order)
+    sys = control.ss(control.tf(num, den))
+    a, b, c, d = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    # Diagonal similarity (powers of two, no permutation) to equilibrate the companion form.
+    _, (scale, _) = scipy.linalg.matrix_balance(a, permute=False, separate=True)
+    a = a * scale[np.newaxis, :] / scale[:, np.newaxis]
+    b = b / scale[:, np.newaxis]
+    c = c * scale[np.newaxis, :]
+    return a, b, c, float(d[0, 0])
+
+
+def _assemble(model: PeterkaModel, pade_order: int, *, open_loop: bool) -> _Assembly:
+    """Assemble the block equations into one proper state-space system.
+
+    States: theta_b, omega_b, z (torque-feedback output, rad), Padé states, and (optionally) the active
+    torque and its rate. Inputs: platform angle, platform velocity (the derivative terms of the ankle angle
+    need it), and a torque injection ``w`` used only when ``open_loop`` (the body is then driven by ``w``
+    instead of ``T_c``). Every signal is a linear form over [x, theta_ss, v, w].
+    """
+    if isinstance(pade_order, bool) or not isinstance(pade_order, (int, np.integer)) or pade_order < 1:
+        raise ValueError(f"pade_order must be an integer >= 1, got {pade_order!r}")
+    c = model.controller
+    body = model.body
+    sigma = float(model.torque_feedback_sign)
+    kappa = 1.0 if model.torque_feedback_source == "corrective" else 0.0
+    ap, bp, cp, dp = _pade_block(c.delay_s, int(pade_order))
+    n_p = ap.shape[0]
+    n_a = 0 if model.activation is None else 2
+    nx = 3 + n_p + n_a
+    n = nx + 3  # linear forms over [x, theta_ss, v, w]
+    i_th, i_om, i_z = 0, 1, 2
+    i_p = 3
+    i_a = 3 + n_p
+    i_ss, i_v, i_w = nx, nx + 1, nx + 2
+
+    def unit(i: int) -> np.ndarray:
+        e = np.zeros(n)
+        e[i] = 1.0
+        return e
+
+    th, om, z, th_ss, v, w = (unit(i) for i in (i_th, i_om, i_z, i_ss, i_v, i_w))
+    x_p = np.zeros((n_p, n))
+    x_p[:, i_p : i_p + n_p] = np.eye(n_p)
+
+    eps0 = th - c.proprioceptive_weight * th_ss + sigma * z  # sensory error (rad)
+    t_pas = c.kpas_nm_per_rad * (th - th_ss) + c.bpas_nms_per_rad * (om - v)
+    pade_out0 = (cp @ x_p).ravel() if n_p else np.zeros(n)  # Padé output without its feedthrough
+    if model.activation is None:
+        t_act0, delta = pade_out0, dp  # T_act = t_act0 + delta * u_nc
+    else:
+        t_act0, delta = unit(i_a), 0.0
+    # u_nc = K_P e + K_D de/dt with de/dt = omega_b - W_P v + sigma dz/dt and
+    # dz/dt = (K_T (T_act + kappa T_pas) - z) / T_T, T_act = t_act0 + delta u_nc: solve the algebraic loop.
+    gamma = 1.0 - sigma * c.kd_nms_per_rad * c.kt_rad_per_nm * delta / c.tt_s
+    if abs(gamma) < 1e-9:
+        raise ValueError(
+            "the torque-feedback loop is algebraically singular"
+            f" (1 - sigma K_D K_T D_pade / T_T = {gamma:.3g}); change K_D, K_T or T_T"
+        )
+    u_nc = (
+        c.kp_nm_per_rad * eps0
+        + c.kd_nms_per_rad * (om - c.proprioceptive_weight * v)
+        + sigma * c.kd_nms_per_rad / c.tt_s * (c.kt_rad_per_nm * (t_act0 + kappa * t_pas) - z)
+    ) / gamma
+    t_act = t_act0 + delta * u_nc
+    t_c = t_act + t_pas
+    dz = (c.kt_rad_per_nm * (t_act + kappa * t_pas) - z) / c.tt_s
+    body_torque = w if open_loop else t_c
+    rows = [om, (body.gravitational_stiffness * th - body_torque) / body.inertia_kg_m2, dz]
+    if n_p:
+        dxp = ap @ x_p + np.outer(bp.ravel(), u_nc)
+        rows.extend(dxp)
+    if model.activation is not None:
+        w0 = model.activation.natural_frequency_rad_s
+        beta = model.activation.damping_ratio
+        pade_out = pade_out0 + dp * u_nc
+        rows.append(unit(i_a + 1))
+        rows.append(w0**2 * (pade_out - unit(i_a)) - 2.0 * beta * w0 * unit(i_a + 1))
+    m_dot = np.vstack(rows)
+    m_out = np.vstack([th, th - th_ss, t_c])
+    states = ["body_angle", "body_rate", "torque_feedback"]
+    states += [f"pade_{k}" for k in range(n_p)]
+    if model.activation is not None:
+        states += ["active_torque", "active_torque_rate"]
+    return _Assembly(a=m_dot[:, :nx], b=m_dot[:, nx:], c=m_out[:, :nx], d=m_out[:, nx:], states=tuple(states))
+
+
+def closed_loop_system(
+    model: PeterkaModel,
+    pade_order: int = DEFAULT_PADE_ORDER,
+    *,
+    outputs: Sequence[str] = ("body_angle", "ankle_angle"),
+    platform_velocity_input: bool = False,
+) -> control.StateSpace:
+    """Closed loop with the delay replaced by its (n, n) Padé approximant (``control.pade``).
+
+    Parameters
+    ----------
+    model : PeterkaModel
+    pade_order : int
+        Order ``n`` >= 1 of the Padé approximant (ignored when the delay is 0). The phase error of the
+        delay alone is about ``(n!)^2 / ((2n)! (2n+1)!) (omega tau_d)^(2n+1)`` rad; the default 6 keeps it
+        below 1e-9 rad over Peterka's band for tau_d = 0.1 s.
+    outputs : sequence of str
+        Subset of :data:`OUTPUT_NAMES`, in the order wanted. ``"ankle_torque"`` is available with the
+        platform angle as the only input only if the torque response is proper (no passive damping and
+        either activation dynamics or K_D = 0); otherwise ask for ``platform_velocity_input=True``.
+    platform_velocity_input : bool
+        If True, return the two-input system with inputs ``platform_angle`` (rad) and
+        ``platform_velocity`` (rad/s), physical states, and all outputs available. The caller must feed a
+        velocity consistent with the angle (its exact derivative). If False (default), the velocity is
+        eliminated by the change of state ``xi = x - b_v theta_ss`` (``b_v`` = the velocity column of B):
+        states with a non-zero ``b_v`` entry are then named ``*_shifted`` and are not physical.
+
+    Returns
+    -------
+    control.StateSpace
+        Continuous-time system; input ``platform_angle`` (and ``platform_velocity``); outputs as requested
+        (rad, rad, N·m).
+    """
+    outputs = tuple(outputs)
+    unknown = [o for o in outputs if o not in OUTPUT_NAMES]
+    if not outputs or unknown or len(set(outputs)) != len(outputs):
+        raise ValueError(
+            f"outputs must be distinct names from {OUTPUT_NAMES}, got {outputs!r}"
+            + (f" (unknown: {unknown})" if unknown else "")
+        )
+    asm = _assemble(model, pade_order, open_loop=False)
+    rows = [OUTPUT_NAMES.index(o) for o in outputs]
+    c, d = asm.c[rows], asm.d[rows]
+    if platform_velocity_input:
+        return control.ss(
+            asm.a,
+            asm.b[:, :2],
+            c,
+            d[:, :2],
+            inputs=[INPUT_NAME, VELOCITY_INPUT_NAME],
+            outputs=list(outputs),
+            states=list(asm.states),
+            name="peterka_pade",
+        )
+    b_ss, b_v = asm.b[:, 0], asm.b[:, 1]
+    d_v = d[:, 1]
+    scale = np.max(np.abs(d[:, 0])) + np.max(np.abs(c)) + 1.0
+    improper = [o for o, dv in zip(outputs, d_v, strict=True) if abs(dv) > 1e-12 * scale]
+    if improper:
+        raise ValueError(
+            f"output(s) {improper} respond directly to the platform velocity (passive damping B_pas and the"
+            " K_D path through the Padé feedthrough), so their response to the platform angle is improper;"
+            " use platform_velocity_input=True or closed_loop_frequency_response"
+        )
+    a = asm.a
+    states = [s if abs(bv) == 0.0 else f"{s}_shifted" for s, bv in zip(asm.states, b_v, strict=True)]
+    return control.ss(
+        a,
+        (b_ss + a @ b_v)[:, np.newaxis],
+        c,
+        (d[:, 0] + c @ b_v)[:, np.newaxis],
+        inputs=[INPUT_NAME],
+        outputs=list(outputs),
+        states=states,
+        name="peterka_pade",
+    )
+
+
+def loop_transfer_system(model: PeterkaModel, pade_order: int = DEFAULT_PADE_ORDER) -> control.StateSpace:
+    """Loop transfer ``L(s) = a(s) / (J s^2 - m g h)`` with the delay as a Padé approximant.
+
+    The loop is broken at the corrective torque acting on the body (see :func:`loop_frequency_response`
+    for the convention). Closing it with ``control.feedback(L, 1)`` gives the closed-loop poles.
+
+    Parameters
+    ----------
+    model : PeterkaModel
+    pade_order : int
+        Padé order, as in :func:`closed_loop_system`.
+
+    Returns
+    -------
+    control.StateSpace
+        SISO, strictly proper, input ``torque_injection`` (N·m), output ``loop_return`` (N·m).
+    """
+    asm = _assemble(model, pade_order, open_loop=True)
+    i_torque = OUTPUT_NAMES.index("ankle_torque")
+    # Body driven by w; the controller answers with T_c. Return ratio (negative feedback): L = -T_c / w.
+    return control.ss(
+        asm.a,
+        asm.b[:, 2:3],
+        -asm.c[i_torque : i_torque + 1],
+        -asm.d[i_torque : i_torque + 1, 2:3],
+        inputs=["torque_injection"],
+        outputs=["loop_return"],
+        states=list(asm.states),
+        name="peterka_loop_pade",
+    )
