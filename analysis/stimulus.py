@@ -312,26 +312,31 @@ class SineSequence:
     """Sinusoids played one after another, each for a whole number of its own periods.
 
     Segment ``i`` starts at ``t_i`` (the sum of the previous segments' durations) and is
-    ``A_i sin(2 pi f_i (t - t_i))`` for ``transient_periods + analysis_periods`` periods; the position is
-    continuous (every segment starts and ends at zero) but the velocity jumps at segment boundaries,
-    which is why the first ``transient_periods`` periods of every segment are discarded.
+    ``A_i sin(2 pi f_i (t - t_i))`` for ``n_i + analysis_periods`` periods, where the transient part is
+    ``n_i = max(transient_periods, ceil(min_transient_s * f_i))`` periods. The position is continuous
+    (every segment starts and ends at zero) but the velocity jumps at segment boundaries, which is why the
+    transient periods of every segment are discarded; ``min_transient_s`` makes the discarded time long
+    enough for the slowest closed-loop mode even at high frequencies.
 
     Parameters
     ----------
     freq_hz : sequence of float
-        Frequencies (Hz), > 0, in the order played.
+        Distinct frequencies (Hz), > 0, in the order played.
     amplitudes : float or sequence of float
         Amplitude(s) (e.g. rad), > 0.
     transient_periods : int
-        Periods discarded at the start of each segment (>= 0).
+        Minimum number of periods discarded at the start of each segment (>= 0).
     analysis_periods : int
-        Periods analysed per segment (>= 1).
+        Periods analysed per segment (>= 1; >= 2 for a coherence estimate).
+    min_transient_s : float
+        Minimum discarded time per segment (s, >= 0).
     """
 
     freq_hz: tuple[float, ...]
     amplitudes: tuple[float, ...] | float
     transient_periods: int = 2
     analysis_periods: int = 4
+    min_transient_s: float = 0.0
 
     def __post_init__(self):
         f = np.asarray(self.freq_hz, dtype=float)
@@ -349,25 +354,40 @@ class SineSequence:
             lo = 0 if name == "transient_periods" else 1
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
                 raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
+        m = float(self.min_transient_s)
+        if not (math.isfinite(m) and m >= 0.0):
+            raise ValueError(f"min_transient_s must be finite and >= 0, got {self.min_transient_s!r}")
+        object.__setattr__(self, "min_transient_s", m)
         object.__setattr__(self, "freq_hz", tuple(float(x) for x in f))
         object.__setattr__(self, "amplitudes", tuple(float(x) for x in a))
 
     @property
+    def transient_periods_per_segment(self) -> np.ndarray:
+        """Number of discarded periods of every segment."""
+        f = np.array(self.freq_hz)
+        by_time = np.ceil(self.min_transient_s * f - 1e-9).astype(int)
+        return np.maximum(self.transient_periods, by_time)
+
+    def _durations(self) -> np.ndarray:
+        return (self.transient_periods_per_segment + self.analysis_periods) / np.array(self.freq_hz)
+
+    @property
     def segment_starts_s(self) -> np.ndarray:
         """Start time of every segment (s)."""
-        durations = (self.transient_periods + self.analysis_periods) / np.array(self.freq_hz)
-        return np.concatenate([[0.0], np.cumsum(durations)[:-1]])
+        return np.concatenate([[0.0], np.cumsum(self._durations())[:-1]])
 
     @property
     def duration_s(self) -> float:
         """Total duration of the sequence (s)."""
-        return float(np.sum((self.transient_periods + self.analysis_periods) / np.array(self.freq_hz)))
+        return float(np.sum(self._durations()))
 
     def analysis_windows(self) -> list[tuple[float, float, float]]:
         """``(freq_hz, t_start, t_end)`` of the analysed part of each segment (s)."""
         out = []
-        for f, t0 in zip(self.freq_hz, self.segment_starts_s, strict=True):
-            a = t0 + self.transient_periods / f
+        for f, t0, n_tr in zip(
+            self.freq_hz, self.segment_starts_s, self.transient_periods_per_segment, strict=True
+        ):
+            a = t0 + n_tr / f
             out.append((f, float(a), float(a + self.analysis_periods / f)))
         return out
 
