@@ -88,6 +88,8 @@ INPUT_NAME = "platform_angle"
 VELOCITY_INPUT_NAME = "platform_velocity"
 
 DEFAULT_PADE_ORDER = 6
+#: Smallest non-zero feedback delay accepted (s).
+MIN_DELAY_S = 1e-6
 TorqueFeedbackSource = Literal["corrective", "active"]
 
 
@@ -185,7 +187,7 @@ class ControllerParameters:
     kd_nms_per_rad : float
         Derivative gain ``K_D`` (N·m·s/rad), >= 0.
     delay_s : float
-        Feedback time delay ``tau_d`` (s), >= 0.
+        Feedback time delay ``tau_d`` (s): 0, or at least :data:`MIN_DELAY_S` (1 µs).
     kt_rad_per_nm : float
         Torque-feedback gain ``K_T`` (rad/(N·m)), >= 0; 0 removes the torque feedback.
     tt_s : float
@@ -219,6 +221,11 @@ class ControllerParameters:
         ):
             object.__setattr__(self, name, _check_finite(name, getattr(self, name), nonnegative=True))
         object.__setattr__(self, "tt_s", _check_finite("tt_s", self.tt_s, positive=True))
+        if 0.0 < self.delay_s < MIN_DELAY_S:
+            raise ValueError(
+                f"delay_s must be 0 or at least {MIN_DELAY_S:g} s (a Padé approximant of a shorter delay has"
+                f" poles beyond 1e6 rad/s and is useless for simulation), got {self.delay_s!r}"
+            )
         w = _check_finite("proprioceptive_weight", self.proprioceptive_weight)
         if not 0.0 <= w <= 1.0:
             raise ValueError(f"proprioceptive_weight must lie in [0, 1], got {self.proprioceptive_weight!r}")
@@ -622,10 +629,15 @@ class _Assembly:
 
 
 def _pade_block(delay_s: float, order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-    """Balanced state-space realization (A, B, C, D) of the (order, order) Padé approximant of the delay."""
+    """Balanced state-space realization (A, B, C, D) of the (order, order) Padé approximant of the delay.
+
+    The approximant is built for a unit delay with ``control.pade`` (no under- or overflow of the
+    coefficients, which scale as powers of the delay), equilibrated by a diagonal similarity, and then
+    time-scaled: for ``R(s) = R_1(s tau)``, ``A = A_1 / tau``, ``B = B_1 / tau``, ``C = C_1``, ``D = D_1``.
+    """
     if delay_s == 0.0:
         return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), 1.0
-    num, den = control.pade(delay_s, order)
+    num, den = control.pade(1.0, order)
     sys = control.ss(control.tf(num, den))
     a, b, c, d = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
     # Diagonal similarity (powers of two, no permutation) to equilibrate the companion form.
@@ -633,7 +645,7 @@ def _pade_block(delay_s: float, order: int) -> tuple[np.ndarray, np.ndarray, np.
     a = a * scale[np.newaxis, :] / scale[:, np.newaxis]
     b = b / scale[:, np.newaxis]
     c = c * scale[np.newaxis, :]
-    return a, b, c, float(d[0, 0])
+    return a / delay_s, b / delay_s, c, float(d[0, 0])
 
 
 def _assemble(model: PeterkaModel, pade_order: int, *, open_loop: bool) -> _Assembly:

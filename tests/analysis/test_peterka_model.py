@@ -48,15 +48,20 @@ VARIANTS = {
 
 
 def dc_gain_closed_form(m: PeterkaModel) -> float:
-    """theta_b/theta_ss at s = 0, derived by hand from the block equations (docs/peterka.md)."""
+    """theta_b/theta_ss at s = 0, derived by hand from the block equations (docs/peterka.md).
+
+    Returns inf where the closed loop has a pole at s = 0.
+    """
     c = m.controller
     kp, kpas, kt, wp = c.kp_nm_per_rad, c.kpas_nm_per_rad, c.kt_rad_per_nm, c.proprioceptive_weight
     sigma = m.torque_feedback_sign
     mgh = m.body.mass_kg * m.body.gravity_m_s2 * m.body.com_height_m
+    loop = 1.0 - sigma * kp * kt
     if m.torque_feedback_source == "corrective":
-        return (wp * kp + kpas) / (kp + kpas - mgh * (1.0 - sigma * kp * kt))
-    k_eff = kp / (1.0 - sigma * kp * kt)
-    return (wp * k_eff + kpas) / (k_eff + kpas - mgh)
+        num, den = wp * kp + kpas, kp + kpas - mgh * loop
+    else:  # multiply through by (1 - sigma K_P K_T)
+        num, den = wp * kp + kpas * loop, kp + (kpas - mgh) * loop
+    return num / den if abs(den) > 1e-9 * (abs(kp) + mgh) else np.inf
 
 
 def hand_frf(m: PeterkaModel, f_hz: float) -> dict:
@@ -144,6 +149,7 @@ def test_body_parameters_refuse_bad_values(kwargs, match):
         (dict(tt_s=0.0), "tt_s"),
         (dict(kp_nm_per_rad=-1.0), "kp_nm_per_rad"),
         (dict(delay_s=float("inf")), "delay_s"),
+        (dict(delay_s=1e-9), "delay_s must be 0 or at least"),
     ],
 )
 def test_controller_parameters_refuse_bad_values(change, match):
@@ -507,3 +513,57 @@ def test_bad_frequencies_are_refused(freq, match):
 def test_unknown_output_is_refused():
     with pytest.raises(ValueError, match="unknown"):
         closed_loop_system(default_model(), outputs=["head_angle"])
+
+
+# ------------------------------------------------------------------------------------------------------
+# Property test: random parameter sets
+# ------------------------------------------------------------------------------------------------------
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    kp=st.floats(0.5, 3.0),
+    kd=st.floats(0.0, 0.8),
+    delay=st.one_of(st.just(0.0), st.floats(0.001, 0.25)),
+    kpkt=st.floats(0.0, 2.0),
+    tt=st.floats(0.5, 40.0),
+    kpas=st.floats(0.0, 0.3),
+    bpas=st.floats(0.0, 0.3),
+    wp=st.floats(0.0, 1.0),
+    activation=st.booleans(),
+    source=st.sampled_from(["corrective", "active"]),
+    sign=st.sampled_from([1, -1]),
+)
+def test_random_models_agree_with_hand_evaluation(
+    kp, kd, delay, kpkt, tt, kpas, bpas, wp, activation, source, sign
+):
+    """For any parameters (stable or not): exact FRF = hand block solve, Padé DC gain = closed form."""
+    gains = dict(
+        kp_nm_per_rad=kp * MGH,
+        kd_nms_per_rad=kd * MGH,
+        delay_s=delay,
+        kt_rad_per_nm=kpkt / (kp * MGH),
+        tt_s=tt,
+        kpas_nm_per_rad=kpas * MGH,
+        bpas_nms_per_rad=bpas * MGH,
+        proprioceptive_weight=wp,
+    )
+    m = PeterkaModel(
+        BLOCK,
+        ControllerParameters(**gains),
+        activation=ActivationDynamics(16.8, 0.99) if activation else None,
+        torque_feedback_source=source,
+        torque_feedback_sign=sign,
+    )
+    f = np.array([0.03, 0.4, 1.9])
+    frd = closed_loop_frequency_response(m, f).complex[:, 0, :]
+    for i, fi in enumerate(f):
+        ref = hand_frf(m, fi)
+        for k, name in enumerate(OUTPUT_NAMES):
+            assert frd[k, i] == pytest.approx(ref[name], rel=1e-9, abs=1e-12), name
+    g0 = dc_gain_closed_form(m)
+    if abs(g0) < 1e4:  # away from a pole at s = 0
+        assert ct.dcgain(closed_loop_system(m, 6, outputs=["body_angle"])) == pytest.approx(g0, rel=1e-6)
