@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from analysis.frequency import FRFCurve
+from analysis.frequency import FRFCurve, reference_curve
 
 __all__ = ["bode_figure", "save_figure"]
 
@@ -28,6 +28,7 @@ def bode_figure(
     show_coherence: bool | None = None,
     styles: Mapping[str, Mapping] | None = None,
     band_hz: tuple[float, float] | None = None,
+    phase_reference: str | None = None,
 ) -> Figure:
     """Overlay Bode plots of several curves.
 
@@ -43,6 +44,11 @@ def bode_figure(
         ``{label: matplotlib line kwargs}`` overriding the default style of a curve.
     band_hz : (float, float), optional
         Shade this frequency band (e.g. Peterka's 0.017–2.23 Hz) on every panel.
+    phase_reference : str, optional
+        Label of a curve (normally a model evaluated on a dense grid spanning the others) whose unwrapped
+        phase fixes the 360° branch of every other curve's phase (see
+        :meth:`~analysis.frequency.FRFCurve.phase_deg_relative_to`); keeps noisy empirical phases from
+        slipping by multiples of 360°. Default: each curve unwrapped on its own.
 
     Returns
     -------
@@ -59,6 +65,7 @@ def bode_figure(
     unknown = sorted(set(styles) - set(labels))
     if unknown:
         raise ValueError(f"styles given for unknown curve labels {unknown}; labels are {labels}")
+    ref = reference_curve(curves, phase_reference)
     has_coh = any(c.coherence is not None for c in curves)
     if show_coherence is None:
         show_coherence = has_coh
@@ -72,7 +79,8 @@ def bode_figure(
         style.setdefault("label", c.label)
         (line,) = ax_gain.semilogx(c.freq_hz, c.gain_db, **style)
         style["color"] = line.get_color()
-        ax_phase.semilogx(c.freq_hz, c.phase_deg, **style)
+        phase = c.phase_deg if ref is None or c is ref else c.phase_deg_relative_to(ref)
+        ax_phase.semilogx(c.freq_hz, phase, **style)
         if show_coherence and c.coherence is not None:
             axes[2].semilogx(c.freq_hz, c.coherence, **style)
     ax_gain.set_ylabel("gain (dB)")

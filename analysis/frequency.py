@@ -54,6 +54,7 @@ __all__ = [
     "estimate_frequency_response",
     "frf_table",
     "loop_margins",
+    "reference_curve",
     "rms_log_gain_error_db",
     "rms_phase_error_deg",
     "unwrap_phase_deg",
@@ -152,6 +153,26 @@ class FRFCurve:
     def phase_deg(self) -> np.ndarray:
         """Unwrapped phase (degrees), the lowest frequency in (-180, 180] (see :func:`unwrap_phase_deg`)."""
         return unwrap_phase_deg(self.response)
+
+    def phase_deg_relative_to(self, reference: FRFCurve) -> np.ndarray:
+        """Phase (degrees) on the 360° branch nearest to ``reference``'s unwrapped phase.
+
+        Robust where :attr:`phase_deg` is not: for noisy, low-coherence points plain unwrapping can slip by
+        multiples of 360°, whereas here every point keeps its own wrapped difference to the reference
+        (within ±180°). The reference phase is interpolated linearly in log frequency, so the two curves
+        need not share frequencies, but this curve's frequencies must lie within the reference's span.
+        """
+        if not isinstance(reference, FRFCurve):
+            raise ValueError(f"reference must be an FRFCurve, got {type(reference).__name__}")
+        lo, hi = reference.freq_hz[0], reference.freq_hz[-1]
+        if self.freq_hz[0] < lo * (1 - 1e-9) or self.freq_hz[-1] > hi * (1 + 1e-9):
+            raise ValueError(
+                f"curve {self.label!r} spans {self.freq_hz[0]:g}..{self.freq_hz[-1]:g} Hz, outside the"
+                f" reference {reference.label!r} ({lo:g}..{hi:g} Hz)"
+            )
+        ref = np.interp(np.log(self.freq_hz), np.log(reference.freq_hz), reference.phase_deg)
+        diff = np.degrees(np.angle(self.response * np.exp(-1j * np.radians(ref))))
+        return ref + diff
 
     def in_band(self, band_hz: tuple[float, float]) -> FRFCurve:
         """The part of the curve with ``band_hz[0] <= f <= band_hz[1]``."""
@@ -436,12 +457,15 @@ def rms_phase_error_deg(curve: FRFCurve, reference: FRFCurve, band_hz=None) -> f
     return float(np.sqrt(np.mean(np.degrees(np.angle(r)) ** 2)))
 
 
-def frf_table(curves: Sequence[FRFCurve], *, include_coherence: bool = False) -> tuple[list[str], list[list]]:
+def frf_table(
+    curves: Sequence[FRFCurve], *, include_coherence: bool = False, phase_reference: str | None = None
+) -> tuple[list[str], list[list]]:
     """Header and rows of a gain/phase table of curves sharing their frequencies.
 
     Columns: ``freq_hz``, then ``<label>_gain_db`` and ``<label>_phase_deg`` per curve (and
     ``<label>_coherence`` for curves that have one, if ``include_coherence``). Phases are the curves'
-    unwrapped :attr:`FRFCurve.phase_deg`.
+    unwrapped :attr:`FRFCurve.phase_deg`; with ``phase_reference`` (a label), every other curve's phase is
+    put on the branch nearest that curve's (:meth:`FRFCurve.phase_deg_relative_to`).
     """
     curves = list(curves)
     if not curves:
@@ -453,11 +477,12 @@ def frf_table(curves: Sequence[FRFCurve], *, include_coherence: bool = False) ->
     for c in curves[1:]:
         if c.freq_hz.shape != f.shape or not np.allclose(c.freq_hz, f, rtol=1e-9, atol=0.0):
             raise ValueError(f"curve {c.label!r} is not on the frequencies of {curves[0].label!r}")
+    ref = reference_curve(curves, phase_reference)
     header = ["freq_hz"]
     columns = [f]
     for c in curves:
         header += [f"{c.label}_gain_db", f"{c.label}_phase_deg"]
-        columns += [c.gain_db, c.phase_deg]
+        columns += [c.gain_db, c.phase_deg if ref is None or c is ref else c.phase_deg_relative_to(ref)]
         if include_coherence and c.coherence is not None:
             header.append(f"{c.label}_coherence")
             columns.append(c.coherence)
@@ -465,9 +490,21 @@ def frf_table(curves: Sequence[FRFCurve], *, include_coherence: bool = False) ->
     return header, rows
 
 
-def write_frf_csv(path, curves: Sequence[FRFCurve], *, include_coherence: bool = False) -> Path:
+def reference_curve(curves: Sequence[FRFCurve], label: str | None) -> FRFCurve | None:
+    """The curve called ``label`` among ``curves`` (None if ``label`` is None); error if absent."""
+    if label is None:
+        return None
+    for c in curves:
+        if c.label == label:
+            return c
+    raise ValueError(f"phase_reference {label!r} is not one of the curve labels {[c.label for c in curves]}")
+
+
+def write_frf_csv(
+    path, curves: Sequence[FRFCurve], *, include_coherence: bool = False, phase_reference: str | None = None
+) -> Path:
     """Write :func:`frf_table` to a CSV file (full float precision) and return its path."""
-    header, rows = frf_table(curves, include_coherence=include_coherence)
+    header, rows = frf_table(curves, include_coherence=include_coherence, phase_reference=phase_reference)
     path = Path(path)
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)

@@ -50,6 +50,30 @@ def test_unwrap_anchor():
     np.testing.assert_allclose(unwrap_phase_deg(h, anchor_deg=-180.0), [-190.0, -170.0, -110.0])
 
 
+def test_phase_relative_to_a_reference_keeps_noisy_points_on_its_branch():
+    dense = np.geomspace(0.01, 3.0, 400)
+    tau = 0.5
+    model = FRFCurve("model", dense, np.exp(-2j * np.pi * dense * tau))
+    rng = np.random.default_rng(7)
+    true = np.exp(-2j * np.pi * F * tau)
+    jitter = np.where(np.arange(F.size) % 2 == 0, 170.0, -170.0)  # large phase noise at every point
+    noisy = FRFCurve(
+        "emp", F, true * np.exp(1j * np.radians(jitter)) * (1 + 0.1 * rng.standard_normal(F.size))
+    )
+    expected = -360.0 * F * tau + jitter
+    np.testing.assert_allclose(noisy.phase_deg_relative_to(model), expected, atol=1e-6)
+    # Plain unwrapping of the same points slips by whole turns.
+    assert np.max(np.abs(noisy.phase_deg - expected)) > 300.0
+    header, rows = frf_table([FRFCurve("m", F, true), noisy], phase_reference="m")
+    np.testing.assert_allclose([r[4] for r in rows], expected, atol=1e-6)
+    with pytest.raises(ValueError, match="outside the reference"):
+        FRFCurve("wide", [0.001, 0.1], [1.0, 1.0]).phase_deg_relative_to(model)
+    with pytest.raises(ValueError, match="phase_reference"):
+        frf_table([noisy], phase_reference="nope")
+    fig = bode_figure([model, noisy], phase_reference="model")
+    np.testing.assert_allclose(fig.axes[1].get_lines()[1].get_ydata(), expected, atol=1e-6)
+
+
 def test_curve_validation():
     with pytest.raises(ValueError, match="strictly increasing"):
         FRFCurve("a", [0.2, 0.1], [1.0, 1.0])
