@@ -379,8 +379,14 @@ class PeterkaModel:
             raise ValueError(f"torque_feedback_sign must be +1 or -1, got {self.torque_feedback_sign!r}")
 
     def with_controller(self, **changes) -> PeterkaModel:
-        """Copy of the model with some controller parameters replaced (e.g. ``delay_s=0``)."""
-        return replace(self, controller=replace(self.controller, **changes))
+        """Copy of the model with some controller parameters replaced (e.g. ``delay_s=0``).
+
+        The changes are appended to ``provenance["modifications"]`` so the record says the parameters no
+        longer are the scaled literature values.
+        """
+        provenance = dict(self.provenance)
+        provenance["modifications"] = [*provenance.get("modifications", []), dict(changes)]
+        return replace(self, controller=replace(self.controller, **changes), provenance=provenance)
 
     def to_record(self) -> dict:
         """JSON-serializable record of the model: structure, conventions, parameters and their sources.

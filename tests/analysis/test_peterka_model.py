@@ -214,6 +214,10 @@ def test_record_is_json_and_names_its_sources():
     assert rec["structure"]["torque_feedback_sign"] == 1
     assert rec["structure"]["outputs"] == list(OUTPUT_NAMES)
     assert rec["normalized"]["kp_over_mgh"] == pytest.approx(943.9 / (75 * 9.81 * 0.83))
+    assert "modifications" not in rec["provenance"]
+    changed = m.with_controller(delay_s=0.0).with_controller(kt_rad_per_nm=0.0)
+    assert changed.to_record()["provenance"]["modifications"] == [{"delay_s": 0.0}, {"kt_rad_per_nm": 0.0}]
+    assert changed.controller.delay_s == 0.0 and m.controller.delay_s == 0.097
 
 
 # ------------------------------------------------------------------------------------------------------
