@@ -192,7 +192,7 @@ class FRFCurve:
         )
 
 
-def curve_from_frd(frd: control.FrequencyResponseData, label: str, output=0, input=0) -> FRFCurve:  # noqa: A002
+def curve_from_frd(frd: control.FrequencyResponseData, label: str, output=0, input=0) -> FRFCurve:
     """:class:`FRFCurve` of one output/input pair of a ``control.FrequencyResponseData``.
 
     ``output`` and ``input`` are indices or signal names.
@@ -204,7 +204,7 @@ def curve_from_frd(frd: control.FrequencyResponseData, label: str, output=0, inp
     return FRFCurve(label, frd.omega / (2.0 * np.pi), frd.complex[i, j, :])
 
 
-def curve_from_system(sys: control.LTI, freq_hz, label: str, output=0, input=0) -> FRFCurve:  # noqa: A002
+def curve_from_system(sys: control.LTI, freq_hz, label: str, output=0, input=0) -> FRFCurve:
     """:class:`FRFCurve` of a python-control LTI system evaluated at ``freq_hz`` (Hz)."""
     if not isinstance(sys, control.LTI):
         raise ValueError(f"sys must be a python-control LTI system, got {type(sys).__name__}")

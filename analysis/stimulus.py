@@ -133,7 +133,8 @@ class PRTS:
         return self.peak_to_peak / (self.span_states * self.state_duration_s)
 
     def velocity(self, t) -> np.ndarray:
-        """Platform velocity at times ``t`` (s): piecewise constant, right-continuous."""
+        """Platform velocity at times ``t`` (s): piecewise constant, right-continuous (up to rounding of ``t``
+        at the state boundaries)."""
         t = _times(t)
         k = np.floor(np.mod(t, self.period_s) / self.state_duration_s).astype(int) % PRTS_LENGTH
         return self.velocity_step * self.sequence[k]
