@@ -440,19 +440,23 @@ def build_balance_network(design: BalanceDesign | None = None) -> NetworkSpec:
         metadata={
             "description": "McNeal & Hunt PD + torque-feedback balance SNS (reconstruction); see docs/sns.md",
             "design": d.to_dict(),
-            "halves": _halves(b),
+            "halves": _halves(),
             "layout": _LAYOUT,
         },
     )
 
 
-def _halves(b: fsa.NetworkBuilder) -> dict[str, str]:
-    names = [n for n in _LAYOUT]
-    return {n: ("ccw" if _LAYOUT[n][1] < 3 else "cw" if _LAYOUT[n][1] > 5 else "shared") for n in names}
+def _halves() -> dict[str, str]:
+    """Which half each neuron belongs to: the ``_ccw``/``_cw`` suffix, or the muscle sensed."""
+    sensed = {"tension_cw": "ccw", "tension_ccw": "cw"}
+    return {
+        n: sensed.get(n) or ("ccw" if n.endswith("_ccw") else "cw" if n.endswith("_cw") else "shared")
+        for n in _LAYOUT
+    }
 
 
-# Diagram positions (column, row): CCW half on top (rows 0-2), shared neurons in the middle (rows 3-5),
-# the CW half mirrored below (rows 6-8), as in the study's figure.
+# Diagram positions (column, row): the CCW half on top, shared neurons in the middle, the CW half
+# mirrored below, as in the study's figure.
 _LAYOUT = {
     "tension_cw": [0, 0],
     "delay_ccw": [1, 0],
@@ -460,26 +464,26 @@ _LAYOUT = {
     "err_ccw": [3, 1],
     "KpE_ccw": [4, 1],
     "Sum_ccw": [6, 1.5],
-    "D_ccw": [3, 2],
-    "KdE_ccw": [5, 2],
-    "Kt": [1, 3.4],
-    "Kt_inter": [2, 3.4],
-    "theta_ref": [0, 3.6],
-    "Kp": [3, 3.4],
-    "Kp_inter": [4, 3.4],
-    "theta_now": [0, 4.4],
-    "fast": [1, 4.6],
-    "slow": [2, 4.6],
-    "Kd": [4, 4.6],
-    "Kd_inter": [5, 4.6],
-    "KdE_cw": [5, 6],
-    "D_cw": [3, 6],
+    "D_ccw": [3.5, 2.2],
+    "KdE_ccw": [5, 2.2],
+    "Kt": [1, 2.3],
+    "Kt_inter": [2, 3],
+    "theta_ref": [0, 3.9],
+    "Kp": [3, 4],
+    "Kp_inter": [4, 4],
+    "Kd_inter": [5, 4],
+    "Kd": [6, 4],
+    "fast": [1.5, 4.3],
+    "theta_now": [0, 4.7],
+    "slow": [1.5, 5.1],
+    "D_cw": [3.5, 5.8],
+    "KdE_cw": [5, 5.8],
     "Sum_cw": [6, 6.5],
-    "KpE_cw": [4, 7],
     "err_cw": [3, 7],
-    "KtE_cw": [2, 8],
-    "delay_cw": [1, 8],
+    "KpE_cw": [4, 7],
     "tension_ccw": [0, 8],
+    "delay_cw": [1, 8],
+    "KtE_cw": [2, 8],
 }
 
 

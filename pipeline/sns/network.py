@@ -300,6 +300,60 @@ class CompiledNetwork:
             out[k + 1] = self.step(out[k], I_app[k], params, dt, method)
         return out
 
+    def simulate_sampled(
+        self,
+        t_ms,
+        I_app,
+        dt: float = DT_MS,
+        params: NetworkParams | None = None,
+        V0=None,
+        method: str = DEFAULT_METHOD,
+    ) -> np.ndarray:
+        """Simulate with inputs given at arbitrary increasing time stamps.
+
+        The current of row k is held from ``t_ms[k]`` to ``t_ms[k+1]`` (zero-order hold, as a
+        co-simulation master holds its inputs over a communication step); each interval is split into
+        the fewest equal sub-steps no longer than ``dt``.
+
+        Parameters
+        ----------
+        t_ms : array_like, shape (T,)
+            Strictly increasing times, ms.
+        I_app : array_like, shape (T, n_inputs) or (T, P, n_inputs)
+            Applied currents, nA.
+
+        Returns
+        -------
+        ndarray, shape (T, P, N): voltages at the time stamps (row 0 is ``V0``, default rest), mV.
+        """
+        t = np.asarray(t_ms, dtype=float)
+        I_app = np.asarray(I_app, dtype=float)
+        if I_app.ndim == 2:
+            I_app = I_app[:, None, :]
+        if t.ndim != 1 or len(t) == 0 or I_app.ndim != 3 or len(I_app) != len(t):
+            raise ValueError(
+                f"need a 1-D array of times and one row of currents per time, got {t.shape} and {I_app.shape}"
+            )
+        if not np.isfinite(t).all() or (np.diff(t) <= 0).any():
+            raise ValueError("time stamps must be finite and strictly increasing")
+        if not np.isfinite(I_app).all():
+            raise ValueError("I_app contains NaN or infinite values")
+        if not dt > 0:
+            raise ValueError(f"time step dt must be positive (ms), got {dt!r}")
+        params = self.default_parameters if params is None else params
+        V = self.rest_state(params) if V0 is None else np.array(V0, dtype=float)
+        V, _ = self._batch(V, I_app[0], params)
+        out = np.empty((len(t), max(V.shape[0], I_app.shape[1], params.n_sets), self.n_neurons))
+        out[0] = V
+        for k in range(len(t) - 1):
+            interval = t[k + 1] - t[k]
+            n = max(1, int(np.ceil(interval / dt - 1e-9)))
+            V = out[k]
+            for _ in range(n):
+                V = self.step(V, I_app[k], params, interval / n, method)
+            out[k + 1] = V
+        return out
+
     def _batch(self, V, I_app, params: NetworkParams):
         """Check shapes: voltages (P|1, N), currents (P|1, n_inputs) or (n_inputs,), params with P|1 sets."""
         V = np.asarray(V, dtype=float)

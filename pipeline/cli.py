@@ -1,0 +1,51 @@
+"""Command-line entry point: ``python -m pipeline <command> [options]``.
+
+Commands register themselves, so adding one never edits this file: every subpackage ``pipeline.<name>``
+that has a module ``pipeline.<name>.cli`` defining ``register(subparsers)`` is found at start-up.
+``register`` adds its parser with ``subparsers.add_parser(...)`` and sets ``func`` (``args -> exit code``)
+with ``set_defaults``. A command reports bad input by raising ``ValueError`` or ``OSError`` with a clear
+message; :func:`main` prints it and exits with status 2 instead of showing a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import pkgutil
+import sys
+
+import pipeline
+
+
+def command_modules() -> list:
+    """The ``pipeline.<name>.cli`` modules that define ``register``, in name order."""
+    found = []
+    for info in sorted(pkgutil.iter_modules(pipeline.__path__), key=lambda i: i.name):
+        if not info.ispkg:
+            continue
+        name = f"{pipeline.__name__}.{info.name}.cli"
+        if importlib.util.find_spec(name) is None:
+            continue
+        module = importlib.import_module(name)
+        if callable(getattr(module, "register", None)):
+            found.append(module)
+    return found
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m pipeline", description=pipeline.__doc__)
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for module in command_modules():
+        module.register(subparsers)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (ValueError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
