@@ -428,7 +428,7 @@ class NetworkSpec:
                 try:
                     items[m] = dataclasses.replace(items[m], **{p.field: float(v)})
                 except SpecError as exc:
-                    raise SpecError(f"free parameter {p.name} = {v!r}: {exc}") from None
+                    raise SpecError(f"free parameter {p.name} = {float(v)!r}: {exc}") from None
         return dataclasses.replace(self, neurons=tuple(neurons.values()), synapses=tuple(synapses.values()))
 
     # ----------------------------------------------------------------------------------------------

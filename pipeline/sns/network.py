@@ -176,7 +176,9 @@ class CompiledNetwork:
             if not ok.all():
                 k = int(np.flatnonzero(~ok)[0])
                 need = {"C_m": "positive", "G_m": "positive", "g_max": "non-negative"}.get(p.field, "finite")
-                raise SpecError(f"free parameter {p.name} = {X[k, j]!r} {p.unit} (set {k}) must be {need}")
+                raise SpecError(
+                    f"free parameter {p.name} = {float(X[k, j])!r} {p.unit} (set {k}) must be {need}"
+                )
         width = arrays["E_hi"] - arrays["E_lo"]
         if width.size and not (width > 0).all():
             k, s = (int(i) for i in np.argwhere(~(width > 0))[0])
