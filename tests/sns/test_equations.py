@@ -53,7 +53,7 @@ def test_steady_state_closed_form():
 
 @pytest.mark.parametrize("method", list(equations.INTEGRATORS))
 def test_single_neuron_relaxes_exactly_like_the_analytic_solution(method):
-    """Without synapses both integrators are the exact solution V_inf + (V0 - V_inf) exp(-t/tau), for any dt."""
+    """Without synapses both integrators give V_inf + (V0 - V_inf) exp(-t/tau) exactly, for any dt."""
     spec = NetworkSpec(neurons=(Neuron("n", 7.0, 0.4, -70.0, 2.0),), inputs=("n",))
     net = CompiledNetwork(spec)
     dt, steps, I_app = 3.0, 40, 1.2
@@ -82,7 +82,7 @@ def test_exponential_euler_is_stable_and_monotone_on_a_stiff_node():
 
 @st.composite
 def random_networks(draw, max_neurons=6, max_synapses=12):
-    """Arbitrary networks (self-synapses, loops, any reversal potentials) with groups on every kind of field."""
+    """Arbitrary networks (self-synapses, loops, any reversal potentials), with groups on many fields."""
     finite = {"allow_nan": False, "allow_infinity": False}
     n = draw(st.integers(1, max_neurons))
     neurons = tuple(
