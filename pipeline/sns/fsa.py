@@ -188,7 +188,8 @@ def subtraction(
     if delta_E_inhibitory >= 0:
         raise DesignError(f"subtraction needs a negative inhibitory delta_E, got {delta_E_inhibitory} mV")
     exc = transmission(gain, R=R, G_m_post=G_m_post, delta_E=delta_E_excitatory, I_app_post=I_app_post)
-    # Positive whenever the excitatory design exists: delta_E g + I = gain R (delta_E G_m - I)/(delta_E - gain R).
+    # Positive whenever the excitatory design exists, because then
+    # delta_E g + I = gain R (delta_E G_m - I) / (delta_E - gain R) > 0.
     g_inh = -(exc.delta_E * exc.g_max + I_app_post) / delta_E_inhibitory
     return exc, SynapseDesign(g_max=g_inh, delta_E=delta_E_inhibitory)
 

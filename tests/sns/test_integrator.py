@@ -37,7 +37,7 @@ def references(balance_net, design):
         states, v = [V0], V0
         for k in range(len(t)):
             sol = solve_ivp(
-                lambda _t, x, I=I_app[k]: balance_net.derivative(x[None], I)[0],
+                lambda _t, x, current=I_app[k]: balance_net.derivative(x[None], current)[0],
                 (0.0, SEGMENT_MS),
                 v,
                 method="LSODA",
