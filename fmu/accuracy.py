@@ -29,8 +29,14 @@ def measure_accuracy(fmu: Path, tolerances=TOLERANCES) -> dict:
         "results": [],
     }
     for tol in tolerances:
-        result = simulate_fmu(str(fmu), fmi_type="CoSimulation", stop_time=float(inputs["time"][-1]),
-                              output_interval=step, input=signal, relative_tolerance=tol)  # fmt: skip
+        result = simulate_fmu(
+            str(fmu),
+            fmi_type="CoSimulation",
+            stop_time=float(inputs["time"][-1]),
+            output_interval=step,
+            input=signal,
+            relative_tolerance=tol,
+        )
         errors = {
             n: float(np.max(np.abs(result[n] - reference[n])) / np.max(np.abs(reference[n])))
             for n in reference

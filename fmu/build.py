@@ -183,10 +183,22 @@ def compile_binary(source_dir: Path, sources: list[str], output: Path) -> None:
     """Compile the shared library with gcc; only the FMI functions stay visible."""
     output.parent.mkdir(parents=True, exist_ok=True)
     command = [
-        "gcc", "-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Wextra", "-Wno-unused-parameter",
-        "-fvisibility=hidden", f"-I{HEADER_DIR}", f"-I{source_dir}",
-        *[str(source_dir / s) for s in sources], "-o", str(output), "-lm",
-    ]  # fmt: skip
+        "gcc",
+        "-shared",
+        "-fPIC",
+        "-O2",
+        "-std=c99",
+        "-Wall",
+        "-Wextra",
+        "-Wno-unused-parameter",
+        "-fvisibility=hidden",
+        f"-I{HEADER_DIR}",
+        f"-I{source_dir}",
+        *[str(source_dir / s) for s in sources],
+        "-o",
+        str(output),
+        "-lm",
+    ]
     result = subprocess.run(command, capture_output=True, text=True)
     if result.returncode != 0:
         raise RuntimeError(f"compiling {output.name} failed:\n{' '.join(command)}\n{result.stderr}")

@@ -1,0 +1,90 @@
+"""``python -m pipeline simulate``: one closed-loop co-simulation of an experiment through the FMU.
+
+Examples
+--------
+::
+
+    python -m pipeline simulate --experiment passive --out build/runs/passive
+    python -m pipeline simulate --experiment fsa --out build/runs/fsa
+    python -m pipeline simulate --experiment my.toml --params best_params.json --out build/runs/mine
+
+Writes DIR/trajectory.csv, DIR/summary.json (cost terms, metrics, parameters, provenance) and the
+figures DIR/orientation.{png,svg} and DIR/tensions.{png,svg}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from pipeline.provenance import record
+
+from .experiment import load_experiment
+from .master import TRAJECTORY_COLUMNS, ClosedLoop
+from .params import load_params
+from .runfiles import write_json, write_trajectory_csv
+
+DEFAULT_FMU = Path("build/fmu/BlockPerson.fmu")
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "simulate",
+        help="run one closed-loop co-simulation through the plant FMU",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--experiment", required=True, help="passive, fsa, or an experiment .toml file")
+    p.add_argument("--params", type=Path, help="free parameters (JSON: name -> value), e.g. best_params.json")
+    p.add_argument("--fmu", type=Path, default=DEFAULT_FMU, help=f"plant FMU (default {DEFAULT_FMU})")
+    p.add_argument("--out", type=Path, required=True, help="output directory")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from fmu.freshness import is_fresh
+
+    experiment = load_experiment(args.experiment)
+    if not args.fmu.is_file():
+        raise OSError(f"plant FMU {args.fmu} does not exist; build it with `make fmu`")
+    if args.fmu == DEFAULT_FMU and not is_fresh(args.fmu):
+        raise OSError(
+            f"{args.fmu} is stale (its Modelica or builder sources changed); rebuild it with `make fmu`"
+        )
+    from . import figures
+
+    with ClosedLoop(args.fmu, experiment, 1) as loop:
+        free = None if args.params is None else load_params(args.params, loop.network.spec)
+        trajectories = loop.run(free)
+        failure = trajectories.failures[0]
+        if failure is not None:
+            raise RuntimeError(f"the co-simulation failed at t = {failure.time_s:.6f} s: {failure.message}")
+        score = loop.score(trajectories)[0]
+        names = loop.network.spec.free_parameter_names()
+        values = loop.network.spec.free_parameter_defaults() if free is None else free
+        run_data = trajectories.run(0)
+        args.out.mkdir(parents=True, exist_ok=True)
+        write_trajectory_csv(args.out / "trajectory.csv", run_data, TRAJECTORY_COLUMNS)
+        summary = {
+            **score.to_dict(),
+            "experiment": experiment.to_dict(),
+            "parameters": dict(zip(names, map(float, values), strict=True)),
+            "design": loop.design.to_dict(),
+            "t_max_N": loop.t_max,
+            "plant_constants": loop.plant_constants.__dict__,
+            "fmu_guid": loop.fmu.guid,
+            "provenance": record({"fmu": args.fmu, **({"params": args.params} if args.params else {})}),
+        }
+        write_json(args.out / "summary.json", summary)
+        figures.save(figures.orientation_figure({experiment.name: run_data}), args.out / "orientation")
+        figures.save(
+            figures.tension_figure(run_data, coactivation_index=score.coactivation_index),
+            args.out / "tensions",
+        )
+    print(
+        json.dumps(
+            {k: summary[k] for k in ("cost", "e_angles", "e_tensions", "e_rough", "rms_tracking_error_deg")}
+        )
+    )
+    return 0

@@ -1,0 +1,301 @@
+"""Experiments as TOML files, validated on load.
+
+An experiment file has the sections below; every key is optional and defaults to the study's settings.
+Unknown sections or keys, wrong types and out-of-range values are refused before anything runs, with the
+file, the key and what was expected in the message.
+
+    [experiment]   description, controller ("sns" | "passive"), duration_s
+    [platform]     amplitude_deg, angular_frequency_rad_s, phase_rad
+    [initial]      body_angle_deg
+    [simulation]   communication_step_ms, sns_step_ms, fmu_tolerance, record_interval_ms
+    [cost]         window_start_s, window_end_s, theta_max_deg, weight_angles, weight_tensions,
+                   weight_rough, weight_coactivation, roughness_offset ("required" or newtons)
+    [design]       overrides of pipeline.sns.balance.BalanceDesign fields (numbers only)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from pipeline.sns.balance import BalanceDesign
+
+BUILTIN_DIR = Path(__file__).resolve().parent / "experiments"
+
+
+class ExperimentError(ValueError):
+    """A malformed experiment file or value."""
+
+
+@dataclass(frozen=True)
+class Platform:
+    """The sinusoidal platform of the study: amplitude*sin(angular_frequency*t + phase)."""
+
+    amplitude_deg: float = 1.0
+    angular_frequency_rad_s: float = 1.0
+    phase_rad: float = 0.0
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """Time steps of the co-simulation.
+
+    communication_step_ms: the master exchanges signals with the FMU this often (Jacobi scheme: plant and
+    SNS both advance from the other's values at the start of the step); sns_step_ms: the SNS sub-steps
+    inside a communication step (it must divide it); fmu_tolerance: relative tolerance of the FMU's
+    integrator; record_interval_ms: trajectory sampling (a multiple of the communication step), also the
+    sampling on which the roughness term of the cost is computed.
+    """
+
+    communication_step_ms: float = 1.0
+    sns_step_ms: float = 0.2
+    fmu_tolerance: float = 1e-6
+    record_interval_ms: float = 10.0
+
+    @property
+    def sns_substeps(self) -> int:
+        return round(self.communication_step_ms / self.sns_step_ms)
+
+    @property
+    def record_every(self) -> int:
+        return round(self.record_interval_ms / self.communication_step_ms)
+
+
+@dataclass(frozen=True)
+class Cost:
+    """The study's cost (eqs. 10-13) and how its open parts are defined (docs/cosim.md)."""
+
+    window_start_s: float = math.pi
+    window_end_s: float = 60.0
+    theta_max_deg: float = 8.0
+    weight_angles: float = 1.0
+    weight_tensions: float = 1.0
+    weight_rough: float = 1.0
+    weight_coactivation: float = 0.0
+    roughness_offset: str | float = "required"
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """Everything one closed-loop run needs besides the controller parameters."""
+
+    name: str
+    description: str = ""
+    controller: str = "sns"
+    duration_s: float = 60.0
+    platform: Platform = field(default_factory=Platform)
+    body_angle_deg: float = 0.0
+    simulation: Simulation = field(default_factory=Simulation)
+    cost: Cost = field(default_factory=Cost)
+    design: dict[str, float] = field(default_factory=dict)
+    source: str = "<defaults>"
+
+    def balance_design(self, **fixed) -> BalanceDesign:
+        """The BalanceDesign with this experiment's overrides (and `fixed`, e.g. the tension gain)."""
+        return BalanceDesign(**{**self.design, **fixed})
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+_SECTIONS = {
+    "experiment": {"description": str, "controller": str, "duration_s": float},
+    "platform": {"amplitude_deg": float, "angular_frequency_rad_s": float, "phase_rad": float},
+    "initial": {"body_angle_deg": float},
+    "simulation": {
+        "communication_step_ms": float,
+        "sns_step_ms": float,
+        "fmu_tolerance": float,
+        "record_interval_ms": float,
+    },
+    "cost": {
+        "window_start_s": float,
+        "window_end_s": float,
+        "theta_max_deg": float,
+        "weight_angles": float,
+        "weight_tensions": float,
+        "weight_rough": float,
+        "weight_coactivation": float,
+        "roughness_offset": (str, float),
+    },
+}
+_DESIGN_FIELDS = {
+    f.name
+    for f in dataclasses.fields(BalanceDesign)
+    if f.name not in ("free_parameters", "tension_gain_nA_per_N")
+}
+
+
+def _typed(source: str, key: str, value, kind):
+    kinds = kind if isinstance(kind, tuple) else (kind,)
+    if float in kinds and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    if not isinstance(value, kinds) or isinstance(value, bool):
+        names = " or ".join(k.__name__ for k in kinds)
+        raise ExperimentError(f"{source}: {key} must be a {names}, got {value!r}")
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ExperimentError(f"{source}: {key} must be finite, got {value!r}")
+    return value
+
+
+def _check(source: str, ok: bool, key: str, value, expected: str) -> None:
+    if not ok:
+        raise ExperimentError(f"{source}: {key} = {value!r} is out of range; expected {expected}")
+
+
+def experiment_from_dict(data: dict, name: str, source: str) -> Experiment:
+    """Validate a parsed TOML document and build the Experiment."""
+    unknown = sorted(set(data) - set(_SECTIONS) - {"design"})
+    if unknown:
+        raise ExperimentError(
+            f"{source}: unknown section(s) {unknown}; expected {sorted([*_SECTIONS, 'design'])}"
+        )
+    values: dict[str, dict] = {}
+    for section, keys in _SECTIONS.items():
+        table = data.get(section, {})
+        if not isinstance(table, dict):
+            raise ExperimentError(f"{source}: [{section}] must be a table")
+        bad = sorted(set(table) - set(keys))
+        if bad:
+            raise ExperimentError(f"{source}: unknown key(s) {bad} in [{section}]; expected {sorted(keys)}")
+        values[section] = {k: _typed(source, f"{section}.{k}", v, keys[k]) for k, v in table.items()}
+    design = data.get("design", {})
+    if not isinstance(design, dict):
+        raise ExperimentError(f"{source}: [design] must be a table")
+    bad = sorted(set(design) - _DESIGN_FIELDS)
+    if bad:
+        raise ExperimentError(
+            f"{source}: unknown key(s) {bad} in [design]; expected {sorted(_DESIGN_FIELDS)}"
+        )
+    design = {k: _typed(source, f"design.{k}", v, float) for k, v in design.items()}
+
+    e = values["experiment"]
+    experiment = Experiment(
+        name=name,
+        description=e.get("description", ""),
+        controller=e.get("controller", "sns"),
+        duration_s=e.get("duration_s", 60.0),
+        platform=Platform(**values["platform"]),
+        body_angle_deg=values["initial"].get("body_angle_deg", 0.0),
+        simulation=Simulation(**values["simulation"]),
+        cost=Cost(**values["cost"]),
+        design=design,
+        source=source,
+    )
+    validate(experiment)
+    try:
+        experiment.balance_design()
+    except ValueError as exc:
+        raise ExperimentError(f"{source}: [design]: {exc}") from exc
+    return experiment
+
+
+def validate(x: Experiment) -> None:
+    """Range checks that need more than the type of a value."""
+    s, c, src = x.simulation, x.cost, x.source
+    _check(
+        src, x.controller in ("sns", "passive"), "experiment.controller", x.controller, '"sns" or "passive"'
+    )
+    _check(src, x.duration_s > 0, "experiment.duration_s", x.duration_s, "> 0 s")
+    _check(
+        src,
+        abs(x.platform.amplitude_deg) <= 8,
+        "platform.amplitude_deg",
+        x.platform.amplitude_deg,
+        "|value| <= 8 deg (the joint limit)",
+    )
+    _check(
+        src,
+        x.platform.angular_frequency_rad_s >= 0,
+        "platform.angular_frequency_rad_s",
+        x.platform.angular_frequency_rad_s,
+        ">= 0",
+    )
+    _check(src, abs(x.body_angle_deg) < 8, "initial.body_angle_deg", x.body_angle_deg, "|value| < 8 deg")
+    _check(
+        src,
+        0 < s.communication_step_ms <= 100,
+        "simulation.communication_step_ms",
+        s.communication_step_ms,
+        "0 < value <= 100 ms",
+    )
+    _check(
+        src,
+        0 < s.sns_step_ms <= s.communication_step_ms,
+        "simulation.sns_step_ms",
+        s.sns_step_ms,
+        "0 < value <= communication_step_ms",
+    )
+    _check(
+        src,
+        abs(s.sns_substeps * s.sns_step_ms - s.communication_step_ms) < 1e-9 * s.communication_step_ms,
+        "simulation.sns_step_ms",
+        s.sns_step_ms,
+        "a divisor of communication_step_ms",
+    )
+    _check(src, 0 < s.fmu_tolerance < 1e-2, "simulation.fmu_tolerance", s.fmu_tolerance, "0 < value < 1e-2")
+    _check(
+        src,
+        s.record_every >= 1
+        and abs(s.record_every * s.communication_step_ms - s.record_interval_ms)
+        < 1e-9 * s.record_interval_ms,
+        "simulation.record_interval_ms",
+        s.record_interval_ms,
+        "a positive multiple of communication_step_ms",
+    )
+    steps = x.duration_s * 1000 / s.communication_step_ms
+    _check(
+        src,
+        abs(steps - round(steps)) < 1e-6,
+        "experiment.duration_s",
+        x.duration_s,
+        "a multiple of the communication step",
+    )
+    _check(
+        src,
+        0 <= c.window_start_s < c.window_end_s,
+        "cost.window_start_s",
+        c.window_start_s,
+        "0 <= value < window_end_s",
+    )
+    _check(
+        src,
+        c.window_end_s <= x.duration_s + 1e-9,
+        "cost.window_end_s",
+        c.window_end_s,
+        "<= experiment.duration_s",
+    )
+    _check(src, c.theta_max_deg > 0, "cost.theta_max_deg", c.theta_max_deg, "> 0 deg")
+    for key in ("weight_angles", "weight_tensions", "weight_rough", "weight_coactivation"):
+        _check(src, getattr(c, key) >= 0, f"cost.{key}", getattr(c, key), ">= 0")
+    offset = c.roughness_offset
+    _check(
+        src,
+        offset == "required" or (isinstance(offset, float) and offset >= 0),
+        "cost.roughness_offset",
+        offset,
+        '"required" or a number of newtons >= 0',
+    )
+
+
+def load_experiment(name_or_path: str | Path) -> Experiment:
+    """A built-in experiment by name (passive, fsa, ...) or an experiment file."""
+    path = Path(name_or_path)
+    if path.suffix != ".toml":
+        builtin = BUILTIN_DIR / f"{name_or_path}.toml"
+        if not builtin.is_file():
+            known = sorted(p.stem for p in BUILTIN_DIR.glob("*.toml"))
+            raise ExperimentError(
+                f"unknown experiment {name_or_path!r}; built-in ones are {known}, or give a .toml file"
+            )
+        path = builtin
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ExperimentError(f"experiment file {path} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ExperimentError(f"{path}: not valid TOML: {exc}") from exc
+    return experiment_from_dict(data, path.stem, str(path))

@@ -1,0 +1,222 @@
+"""The co-simulation master: the plant FMU and the batched SNS in closed loop.
+
+Scheme (Jacobi): at each communication point t_k the plant's outputs y_k and the SNS's motor voltages
+v_k are exchanged; the FMU advances from t_k to t_k+1 with v_k held, and the SNS advances through
+`sns_substeps` steps with the currents from y_k held. Both therefore see the other one communication step
+late, 1 ms by default, against the 100 ms of the network's feedback delay. Many parameter sets run in
+lockstep: one FMU instance each, one batched SNS state.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fmu.runtime import LoadedFmu
+from pipeline.sns.balance import build_balance_network, tension_gain_for
+from pipeline.sns.network import CompiledNetwork
+from pipeline.units import MS_PER_S
+
+from .cost import RunScore, score_run
+from .experiment import Experiment
+from .plant import CoSimulationError, Failure, PlantBatch
+from .signals import PLANT_OUTPUTS, sns_input_currents
+
+TRAJECTORY_COLUMNS = (
+    "time_s",
+    "platform_angle_deg",
+    "body_angle_deg",
+    "ankle_angle_deg",
+    "tension_cw_N",
+    "tension_ccw_N",
+    "motor_v_cw_mV",
+    "motor_v_ccw_mV",
+    "ankle_torque_Nm",
+)
+_OUT = {name: i for i, name in enumerate(PLANT_OUTPUTS)}
+
+
+@dataclass(frozen=True)
+class PlantConstants:
+    """Plant numbers the controller design, the cost and the analysis need, read from the FMU."""
+
+    mass_kg: float
+    gravity_m_s2: float
+    com_height_m: float
+    inertia_kg_m2: float
+    moment_arm_m: float
+    rest_voltage_mV: float
+
+    @property
+    def gravitational_stiffness(self) -> float:
+        """m*g*h, N*m/rad."""
+        return self.mass_kg * self.gravity_m_s2 * self.com_height_m
+
+    def static_tension(self, angle_rad) -> np.ndarray:
+        """Muscle tension that holds the body statically at an absolute angle, N (upright moment arm)."""
+        return self.gravitational_stiffness * np.abs(np.sin(angle_rad)) / self.moment_arm_m
+
+    @classmethod
+    def from_fmu(cls, fmu: LoadedFmu) -> PlantConstants:
+        """Read the constants from an initialized instance, so calculated parameters come from the FMU."""
+        names = [
+            "body.mass",
+            "body.gravity",
+            "body.com_height",
+            "body.inertia",
+            "muscle_cw.moment_arm",
+            "muscle_ccw.moment_arm",
+        ]
+        s = fmu.instantiate(name="constants")
+        try:
+            s.setupExperiment()
+            s.enterInitializationMode()
+            s.exitInitializationMode()
+            m, g, h, inertia, d_cw, d_ccw = s.getReal([fmu.vr[n] for n in names])
+        finally:
+            s.freeInstance()
+        if d_cw != d_ccw:
+            raise ValueError(f"the cost assumes equal moment arms; the FMU has {d_cw} and {d_ccw} m")
+        return cls(m, g, h, inertia, d_cw, fmu.start_value("motor_v_cw"))
+
+
+@dataclass
+class Trajectories:
+    """Recorded signals of P runs: `data[name]` has shape (P, T)."""
+
+    time_s: np.ndarray
+    data: dict[str, np.ndarray]
+    failures: list[Failure | None] = field(default_factory=list)
+
+    def run(self, i: int) -> dict[str, np.ndarray]:
+        """The columns of run i, with time."""
+        return {"time_s": self.time_s, **{k: v[i] for k, v in self.data.items()}}
+
+    @property
+    def n_runs(self) -> int:
+        return len(self.failures)
+
+
+class ClosedLoop:
+    """Closed-loop runs of one experiment for batches of SNS parameter sets."""
+
+    def __init__(self, fmu_path, experiment: Experiment, n_sets: int = 1):
+        self.experiment = experiment
+        self.fmu = LoadedFmu(fmu_path)
+        self.plant_constants = PlantConstants.from_fmu(self.fmu)
+        base = experiment.balance_design()
+        self.design = dataclasses.replace(base, tension_gain_nA_per_N=tension_gain_for(self.t_max, base))
+        self.network = CompiledNetwork(build_balance_network(self.design))
+        self.n_sets = n_sets
+        self.plant = PlantBatch(self.fmu, n_sets)
+
+    @property
+    def t_max(self) -> float:
+        """T_max: the tension that holds the body statically at theta_max (the study's basis), N."""
+        return float(self.plant_constants.static_tension(math.radians(self.experiment.cost.theta_max_deg)))
+
+    def start_values(self) -> dict[str, float]:
+        x = self.experiment
+        return {
+            "platform.amplitude": math.radians(x.platform.amplitude_deg),
+            "platform.angular_frequency": x.platform.angular_frequency_rad_s,
+            "platform.phase": x.platform.phase_rad,
+            "body.angle": math.radians(x.body_angle_deg),
+        }
+
+    def run(self, free_parameters=None) -> Trajectories:
+        """Run the experiment for free-parameter vectors (P, n_free) (None: the design's own values).
+
+        A run whose plant fails (an FMU error, non-finite values) stops there: its failure is recorded
+        and its samples from then on are NaN; the other runs go on.
+        """
+        x, sim = self.experiment, self.experiment.simulation
+        free = self.network.spec.free_parameter_defaults() if free_parameters is None else free_parameters
+        free = np.atleast_2d(np.asarray(free, dtype=float))
+        if free.shape[0] != self.n_sets:
+            raise ValueError(
+                f"this closed loop runs {self.n_sets} parameter sets at once, got {free.shape[0]}"
+            )
+        params = self.network.parameters(free)
+        h_s = sim.communication_step_ms / MS_PER_S
+        dt_sns = sim.communication_step_ms / sim.sns_substeps
+        n_steps = round(x.duration_s / h_s)
+        n_rec = n_steps // sim.record_every + 1
+        rec = {name: np.empty((self.n_sets, n_rec)) for name in TRAJECTORY_COLUMNS[1:]}
+        passive = x.controller == "passive"
+        motor = np.full((self.n_sets, 2), self.plant_constants.rest_voltage_mV)
+
+        def update_motor(v):
+            if not passive:  # passive: no neural drive, the motor neurons stay at the resting potential
+                out = self.network.outputs(v)
+                motor[:, 0], motor[:, 1] = out["motor_cw"], out["motor_ccw"]
+
+        def record(j, y):
+            for column, (output, scale) in _RECORDED.items():
+                rec[column][:, j] = y[:, _OUT[output]] * scale
+            rec["motor_v_cw_mV"][:, j] = motor[:, 0]
+            rec["motor_v_ccw_mV"][:, j] = motor[:, 1]
+
+        y = self.plant.start(self.start_values(), sim.fmu_tolerance)
+        voltages = self.network.initial_state(params, I_app=sns_input_currents(self.design, y))
+        update_motor(voltages)
+        record(0, y)
+        for k in range(n_steps):
+            # a failed run's plant outputs are NaN from then on, and so are its currents and voltages
+            currents = None if passive else sns_input_currents(self.design, y)
+            y = self.plant.step(k * h_s, h_s, motor)
+            if not passive:
+                for _ in range(sim.sns_substeps):
+                    voltages = self.network.step(voltages, currents, params, dt=dt_sns)
+                update_motor(voltages)
+            if (k + 1) % sim.record_every == 0:
+                record((k + 1) // sim.record_every, y)
+        time_s = np.arange(n_rec) * (sim.record_every * h_s)
+        return Trajectories(time_s=time_s, data=rec, failures=list(self.plant.failures))
+
+    def score(self, trajectories: Trajectories) -> list[RunScore]:
+        """The cost terms and metrics of every run (NaN for failed runs)."""
+        omega = self.experiment.platform.angular_frequency_rad_s
+        return [
+            score_run(
+                trajectories.run(i),
+                self.experiment.cost,
+                self.plant_constants.static_tension,
+                self.t_max,
+                omega,
+            )
+            for i in range(trajectories.n_runs)
+        ]
+
+    def close(self) -> None:
+        self.plant.close()
+        self.fmu.close()
+
+    def __enter__(self) -> ClosedLoop:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+_RECORDED = {
+    "platform_angle_deg": ("platform_angle", 180.0 / math.pi),
+    "body_angle_deg": ("body_angle", 180.0 / math.pi),
+    "ankle_angle_deg": ("ankle_angle", 180.0 / math.pi),
+    "tension_cw_N": ("tension_cw", 1.0),
+    "tension_ccw_N": ("tension_ccw", 1.0),
+    "ankle_torque_Nm": ("ankle_torque", 1.0),
+}
+
+
+def run_single(fmu_path, experiment: Experiment, free_parameters=None) -> dict[str, np.ndarray]:
+    """One run; raises CoSimulationError when the plant or the network fails."""
+    with ClosedLoop(fmu_path, experiment, 1) as loop:
+        result = loop.run(free_parameters)
+        failure = result.failures[0]
+        if failure is not None:
+            raise CoSimulationError(f"the run failed at t = {failure.time_s:.6f} s: {failure.message}")
+        return result.run(0)

@@ -1,0 +1,150 @@
+"""A batch of plant FMU instances stepped in lockstep through preallocated ctypes buffers.
+
+fmpy's high-level calls convert arguments and check statuses in Python on every call (several
+microseconds each). Here the FMU is loaded once, each instance is created once and reset between runs,
+and every step makes three raw FMI calls per instance with buffers allocated up front. Every status is
+checked; a failing instance is reported with the FMU's own message, the time and its inputs.
+"""
+
+from __future__ import annotations
+
+from ctypes import POINTER, c_double, c_int, c_size_t, c_uint, c_void_p
+from dataclasses import dataclass
+
+import numpy as np
+
+from fmu.runtime import LoadedFmu, MessageLog
+
+from .signals import PLANT_INPUTS, PLANT_OUTPUTS
+
+_OK = 0
+_STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
+
+
+class CoSimulationError(RuntimeError):
+    """The FMU reported an error (or returned non-finite values) during a co-simulation."""
+
+
+@dataclass
+class Failure:
+    """Why one instance stopped."""
+
+    time_s: float
+    message: str
+
+
+class PlantBatch:
+    """n instances of one plant FMU, reset and initialized together, stepped in lockstep."""
+
+    def __init__(self, fmu: LoadedFmu, n_instances: int):
+        if n_instances < 1:
+            raise ValueError(f"a plant batch needs at least one instance, got {n_instances}")
+        self.fmu = fmu
+        self.n = n_instances
+        self.logs = [MessageLog() for _ in range(n_instances)]
+        self.instances = [fmu.instantiate(name=f"plant{i}", log=log) for i, log in enumerate(self.logs)]
+        self.failures: list[Failure | None] = [None] * n_instances
+        self._initialized = False
+        dll = self.instances[0].dll
+        self._set_real = dll.fmi2SetReal
+        self._get_real = dll.fmi2GetReal
+        self._do_step = dll.fmi2DoStep
+        self._set_real.argtypes = [c_void_p, POINTER(c_uint), c_size_t, POINTER(c_double)]
+        self._get_real.argtypes = [c_void_p, POINTER(c_uint), c_size_t, POINTER(c_double)]
+        self._do_step.argtypes = [c_void_p, c_double, c_double, c_int]
+        for f in (self._set_real, self._get_real, self._do_step):
+            f.restype = c_int
+        self._in_vr = (c_uint * len(PLANT_INPUTS))(*[fmu.vr[n] for n in PLANT_INPUTS])
+        self._out_vr = (c_uint * len(PLANT_OUTPUTS))(*[fmu.vr[n] for n in PLANT_OUTPUTS])
+        self._in = np.zeros(len(PLANT_INPUTS))
+        self.outputs = np.zeros((n_instances, len(PLANT_OUTPUTS)))
+        self._in_ptr = self._in.ctypes.data_as(POINTER(c_double))
+        self._out_ptrs = [self.outputs[i].ctypes.data_as(POINTER(c_double)) for i in range(n_instances)]
+        self._components = [c_void_p(s.component) for s in self.instances]
+
+    def start(self, start_values: dict[str, float], tolerance: float) -> np.ndarray:
+        """Reset every instance, set parameters and start values, initialize; return the outputs."""
+        names = list(start_values)
+        unknown = [n for n in names if n not in self.fmu.vr]
+        if unknown:
+            raise ValueError(f"the plant FMU has no variable(s) {unknown}")
+        vrs = [self.fmu.vr[n] for n in names]
+        values = [float(start_values[n]) for n in names]
+        for i, s in enumerate(self.instances):
+            try:
+                if self._initialized:
+                    s.reset()
+                s.setupExperiment(tolerance=tolerance, startTime=0.0)
+                if names:
+                    s.setReal(vrs, values)
+                s.enterInitializationMode()
+                s.exitInitializationMode()
+            except Exception as exc:
+                raise CoSimulationError(
+                    f"plant instance {i} could not be initialized with {start_values}: "
+                    f"{self.logs[i].last() or exc}"
+                ) from exc
+            self.failures[i] = None
+        self._initialized = True
+        for i in range(self.n):
+            self._read(i, 0.0)
+        return self.outputs
+
+    def _read(self, i: int, t: float) -> None:
+        status = self._get_real(self._components[i], self._out_vr, len(PLANT_OUTPUTS), self._out_ptrs[i])
+        if status != _OK:
+            self._fail(i, t, f"fmi2GetReal returned {_STATUS[status]}: {self.logs[i].last()}")
+        elif not np.all(np.isfinite(self.outputs[i])):
+            self._fail(
+                i, t, f"non-finite plant outputs {dict(zip(PLANT_OUTPUTS, self.outputs[i], strict=True))}"
+            )
+
+    def _fail(self, i: int, t: float, message: str) -> None:
+        self.failures[i] = Failure(t, message)
+        self.outputs[i] = np.nan
+
+    def step(self, t: float, h: float, inputs: np.ndarray) -> np.ndarray:
+        """Set inputs (n, len(PLANT_INPUTS)), advance every live instance from t by h, read the outputs."""
+        for i in range(self.n):
+            if self.failures[i] is not None:
+                continue
+            self._in[:] = inputs[i]
+            c = self._components[i]
+            status = self._set_real(c, self._in_vr, len(PLANT_INPUTS), self._in_ptr)
+            if status != _OK:
+                self._fail(
+                    i,
+                    t,
+                    f"fmi2SetReal({dict(zip(PLANT_INPUTS, self._in, strict=True))}) returned "
+                    f"{_STATUS[status]}: {self.logs[i].last()}",
+                )
+                continue
+            status = self._do_step(c, t, h, 1)
+            if status != _OK:
+                self._fail(
+                    i,
+                    t,
+                    f"fmi2DoStep(t={t:.6f} s, h={h:g} s) with inputs "
+                    f"{dict(zip(PLANT_INPUTS, self._in, strict=True))} returned {_STATUS[status]}: "
+                    f"{self.logs[i].last()}",
+                )
+                continue
+            self._read(i, t + h)
+        return self.outputs
+
+    def raise_if_failed(self) -> None:
+        """Raise CoSimulationError for the first failed instance."""
+        for i, failure in enumerate(self.failures):
+            if failure is not None:
+                raise CoSimulationError(
+                    f"plant instance {i} failed at t = {failure.time_s:.6f} s: {failure.message}"
+                )
+
+    def close(self) -> None:
+        for s in self.instances:
+            try:
+                s.terminate()
+            except Exception:  # an instance in error or failed state cannot terminate; free it anyway
+                pass
+            s.freeInstance()
+        self.instances = []
