@@ -35,6 +35,46 @@ def block_person_inputs(
     return np.column_stack([t, v_cw, v_ccw])
 
 
+class CvodesStepper:
+    """CVODES on the causalized model, one communication interval at a time (inputs held constant)."""
+
+    def __init__(self, model: ExplicitModel, rtol: float = 1e-10, atol_scale: float = 1e-10):
+        # time becomes a state (tau' = 1) so that one integrator object serves every interval
+        tau = ca.SX.sym("tau")
+        xdot = ca.substitute(model.xdot, model.time, tau)
+        self._dae = {
+            "x": ca.vertcat(model.x, tau),
+            "p": ca.vertcat(model.u, model.p),
+            "ode": ca.vertcat(xdot, 1),
+        }
+        self.algebraic = ca.Function("z", [model.time, model.x, model.u, model.p], [model.z])
+        self._options = {
+            "reltol": rtol,
+            "abstol": atol_scale * float(np.min(model.state_nominal)),
+            "max_num_steps": 100000,
+        }
+        self._integrators: dict[float, ca.Function] = {}
+
+    def step(self, x: np.ndarray, t: float, h: float, u: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """The state after integrating from (t, x) over h with inputs u and parameters p."""
+        h = round(float(h), 12)
+        if h not in self._integrators:
+            self._integrators[h] = ca.integrator("reference", "cvodes", self._dae, 0.0, h, self._options)
+        result = self._integrators[h](x0=np.append(x, t), p=np.concatenate([u, p]))
+        return np.array(result["xf"]).ravel()[:-1]
+
+    def algebraics(self, t: float, x: np.ndarray, u: np.ndarray, p: np.ndarray) -> np.ndarray:
+        return np.array(self.algebraic(t, x, u, p)).ravel()
+
+
+def parameter_vector(model: ExplicitModel, overrides: dict[str, float] | None = None) -> np.ndarray:
+    """The model's independent parameters with some values replaced."""
+    p = np.array(model.parameter_values, dtype=float)
+    for name, value in (overrides or {}).items():
+        p[model.parameters.index(name)] = value
+    return p
+
+
 def simulate_cvodes(
     model: ExplicitModel,
     times: np.ndarray,
@@ -42,7 +82,6 @@ def simulate_cvodes(
     parameters: dict[str, float] | None = None,
     start: dict[str, float] | None = None,
     rtol: float = 1e-10,
-    atol_scale: float = 1e-10,
 ) -> dict[str, np.ndarray]:
     """Integrate the model with CVODES; inputs[k] is held over [times[k], times[k+1]).
 
@@ -50,34 +89,17 @@ def simulate_cvodes(
     """
     times = np.asarray(times, dtype=float)
     inputs = np.asarray(inputs, dtype=float).reshape(len(times), len(model.inputs))
-    p = np.array(model.parameter_values, dtype=float)
-    for name, value in (parameters or {}).items():
-        p[model.parameters.index(name)] = value
+    p = parameter_vector(model, parameters)
     x = np.array(model.state_start, dtype=float)
     for name, value in (start or {}).items():
         x[model.states.index(name)] = value
-
-    # time becomes a state (tau' = 1) so that one integrator object serves every interval
-    tau = ca.SX.sym("tau")
-    xdot = ca.substitute(model.xdot, model.time, tau)
-    dae = {"x": ca.vertcat(model.x, tau), "p": ca.vertcat(model.u, model.p), "ode": ca.vertcat(xdot, 1)}
-    algebraic = ca.Function("z", [model.time, model.x, model.u, model.p], [model.z])
-    nominal = np.append(model.state_nominal, 1.0)
-    options = {"reltol": rtol, "abstol": atol_scale * float(np.min(nominal)), "max_num_steps": 100000}
-    integrators: dict[float, ca.Function] = {}
-
+    stepper = CvodesStepper(model, rtol=rtol)
     names = model.states + model.algebraics
     out = np.empty((len(times), len(names)))
     for k, t in enumerate(times):
-        u = inputs[k]
-        out[k] = np.concatenate([x, np.array(algebraic(t, x, u, p)).ravel()])
-        if k + 1 == len(times):
-            break
-        h = round(float(times[k + 1] - t), 12)
-        if h not in integrators:
-            integrators[h] = ca.integrator("reference", "cvodes", dae, 0.0, h, options)
-        result = integrators[h](x0=np.append(x, t), p=np.concatenate([u, p]))
-        x = np.array(result["xf"]).ravel()[:-1]
+        out[k] = np.concatenate([x, stepper.algebraics(t, x, inputs[k], p)])
+        if k + 1 < len(times):
+            x = stepper.step(x, t, times[k + 1] - t, inputs[k], p)
     return {name: out[:, i] for i, name in enumerate(names)} | {"time": times}
 
 

@@ -7,6 +7,7 @@ an error can be reported with the FMU's own explanation.
 
 from __future__ import annotations
 
+import itertools
 import shutil
 import tempfile
 from ctypes import byref
@@ -37,32 +38,52 @@ class LogRecord:
     message: str
 
 
+# fmpy's C logger proxy (which formats the FMU's printf-style messages) keeps ONE Python target for the
+# whole process, so every MessageLog shares one dispatcher and is told apart by its componentEnvironment.
+_LOGS: dict[int, MessageLog] = {}
+_STATUS_NAMES = _STATUS
+
+
+def _dispatch(env, instance, status, category, message):
+    log = _LOGS.get(env or 0)
+    if log is None:
+        return
+    label = _STATUS_NAMES[status] if 0 <= status < len(_STATUS_NAMES) else str(status)
+    log.records.append(
+        LogRecord(
+            instance.decode(errors="replace"),
+            label,
+            category.decode(errors="replace"),
+            message.decode(errors="replace"),
+        )
+    )
+
+
+_DISPATCHER = fmi2CallbackLoggerTYPE(_dispatch)
+_next_id = itertools.count(1)
+
+
 @dataclass
 class MessageLog:
-    """FMI callbacks whose logger appends to `records` (kept alive as long as this object)."""
+    """FMI callbacks whose logger appends the FMU's messages to `records`."""
 
     records: list[LogRecord] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         from fmpy import calloc, free
 
-        def log(_env, instance, status, category, message):
-            label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
-            self.records.append(
-                LogRecord(
-                    instance.decode(errors="replace"),
-                    label,
-                    category.decode(errors="replace"),
-                    message.decode(errors="replace"),
-                )
-            )
-
-        self._logger = fmi2CallbackLoggerTYPE(log)
+        self.id = next(_next_id)
+        _LOGS[self.id] = self
         self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = self._logger
+        self.callbacks.logger = _DISPATCHER
         self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(byref(self.callbacks))  # formats the FMU's printf-style message in C
+        self.callbacks.componentEnvironment = self.id
+        addLoggerProxy(byref(self.callbacks))
+
+    def close(self) -> None:
+        """Stop collecting (after the instance using these callbacks is freed)."""
+        _LOGS.pop(self.id, None)
 
     def last(self, status: str | None = None) -> str:
         """The last message (with the given status), or '' when there is none."""

@@ -127,8 +127,10 @@ class ClosedLoop:
             "body.angle": math.radians(x.body_angle_deg),
         }
 
-    def run(self, free_parameters=None) -> Trajectories:
+    def run(self, free_parameters=None, plant_overrides=None) -> Trajectories:
         """Run the experiment for free-parameter vectors (P, n_free) (None: the design's own values).
+
+        plant_overrides: optional sequence of P mappings of extra plant start values, one per run.
 
         A run whose plant fails (an FMU error, non-finite values) stops there: its failure is recorded
         and its samples from then on are NaN; the other runs go on.
@@ -160,7 +162,9 @@ class ClosedLoop:
             rec["motor_v_cw_mV"][:, j] = motor[:, 0]
             rec["motor_v_ccw_mV"][:, j] = motor[:, 1]
 
-        y = self.plant.start(self.start_values(), sim.fmu_tolerance)
+        start = self.start_values()
+        overrides = [{}] * self.n_sets if plant_overrides is None else list(plant_overrides)
+        y = self.plant.start([{**start, **o} for o in overrides], sim.fmu_tolerance)
         voltages = self.network.initial_state(params, I_app=sns_input_currents(self.design, y))
         update_motor(voltages)
         record(0, y)

@@ -62,27 +62,29 @@ class PlantBatch:
         self._out_ptrs = [self.outputs[i].ctypes.data_as(POINTER(c_double)) for i in range(n_instances)]
         self._components = [c_void_p(s.component) for s in self.instances]
 
-    def start(self, start_values: dict[str, float], tolerance: float) -> np.ndarray:
-        """Reset every instance, set parameters and start values, initialize; return the outputs."""
-        names = list(start_values)
-        unknown = [n for n in names if n not in self.fmu.vr]
-        if unknown:
-            raise ValueError(f"the plant FMU has no variable(s) {unknown}")
-        vrs = [self.fmu.vr[n] for n in names]
-        values = [float(start_values[n]) for n in names]
-        for i, s in enumerate(self.instances):
+    def start(self, start_values, tolerance: float) -> np.ndarray:
+        """Reset every instance, set parameters and start values, initialize; return the outputs.
+
+        start_values: one mapping name -> value for all instances, or a sequence of one per instance.
+        """
+        per_instance = [start_values] * self.n if isinstance(start_values, dict) else list(start_values)
+        if len(per_instance) != self.n:
+            raise ValueError(f"{len(per_instance)} sets of start values for {self.n} plant instances")
+        for i, (s, values) in enumerate(zip(self.instances, per_instance, strict=True)):
+            unknown = [n for n in values if n not in self.fmu.vr]
+            if unknown:
+                raise ValueError(f"the plant FMU has no variable(s) {unknown}")
             try:
                 if self._initialized:
                     s.reset()
                 s.setupExperiment(tolerance=tolerance, startTime=0.0)
-                if names:
-                    s.setReal(vrs, values)
+                if values:
+                    s.setReal([self.fmu.vr[n] for n in values], [float(v) for v in values.values()])
                 s.enterInitializationMode()
                 s.exitInitializationMode()
             except Exception as exc:
                 raise CoSimulationError(
-                    f"plant instance {i} could not be initialized with {start_values}: "
-                    f"{self.logs[i].last() or exc}"
+                    f"plant instance {i} could not be initialized with {values}: {self.logs[i].last() or exc}"
                 ) from exc
             self.failures[i] = None
         self._initialized = True
@@ -147,4 +149,6 @@ class PlantBatch:
             except Exception:  # an instance in error or failed state cannot terminate; free it anyway
                 pass
             s.freeInstance()
+        for log in self.logs:
+            log.close()
         self.instances = []
