@@ -3,7 +3,7 @@
 Excitatory synapses (E_s above the postsynaptic rest) are red with an arrowhead, hyperpolarizing ones
 blue with a bar, shunting ones (E_s at rest) purple, dashed, with a bar. Neuron positions come from
 ``spec.metadata["layout"]`` (``{neuron: [column, row]}``, row 0 at the top) when it covers every neuron;
-otherwise neurons are placed in columns by their depth from the network's sources.
+otherwise neurons are placed in columns by their distance from the network's inputs and sources.
 """
 
 from __future__ import annotations
@@ -45,15 +45,27 @@ def layout(spec: NetworkSpec) -> dict[str, tuple[float, float]]:
     given = spec.metadata.get("layout", {})
     if all(n in given for n in spec.neuron_names):
         return {n: (float(given[n][0]), float(given[n][1])) for n in spec.neuron_names}
-    depth = {n: 0 for n in spec.neuron_names}
-    for _ in range(len(spec.neurons)):  # longest path from the sources, bounded for recurrent nets
-        changed = False
-        for s in spec.synapses:
-            if s.pre != s.post and depth[s.post] < depth[s.pre] + 1 <= len(spec.neurons):
-                depth[s.post] = depth[s.pre] + 1
-                changed = True
-        if not changed:
-            break
+    # Columns by breadth-first distance from the inputs and from neurons without incoming synapses
+    # (then from any neuron not reached yet), so loops cannot stall the layout.
+    targets: dict[str, list[str]] = {n: [] for n in spec.neuron_names}
+    has_input = set()
+    for syn in spec.synapses:
+        targets[syn.pre].append(syn.post)
+        if syn.pre != syn.post:
+            has_input.add(syn.post)
+    starts = list(spec.inputs) + [n for n in spec.neuron_names if n not in has_input and n not in spec.inputs]
+    depth: dict[str, int] = {}
+    for start in starts + list(spec.neuron_names):
+        if start in depth:
+            continue
+        depth[start] = 0
+        queue = [start]
+        while queue:
+            n = queue.pop(0)
+            for m in targets[n]:
+                if m not in depth:
+                    depth[m] = depth[n] + 1
+                    queue.append(m)
     rows: dict[int, int] = {}
     pos = {}
     for n in spec.neuron_names:
