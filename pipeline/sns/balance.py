@@ -247,6 +247,12 @@ class BalanceDesign:
     free_parameters: Mapping[str, float] = field(default_factory=lambda: dict(STUDY_HILTS))
 
     def __post_init__(self):
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.name in ("free_parameters", "tension_gain_nA_per_N"):
+                continue
+            if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value):
+                raise SpecError(f"BalanceDesign.{f.name} must be a finite number, got {value!r}")
         for name in (
             "R",
             "G_m",

@@ -296,6 +296,7 @@ def test_input_currents_mapping(design):
     [
         ({"tau_slow_ms": 5.0}, "tau_slow_ms = 5.0 must exceed tau_fast_ms = 5.0"),
         ({"C_m": 0.0}, "BalanceDesign.C_m must be a positive number"),
+        ({"sum_bias_nA": float("nan")}, "BalanceDesign.sum_bias_nA must be a finite number"),
         ({"tension_gain_nA_per_N": -1.0}, "tension_gain_nA_per_N must be positive"),
         ({"free_parameters": {"Kp.I_tonic": 1.0}}, "missing"),
         ({"free_parameters": dict(STUDY_HILTS) | {"Kq.I_tonic": 1.0}}, r"unknown \['Kq.I_tonic'\]"),
