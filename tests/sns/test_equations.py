@@ -270,3 +270,29 @@ def test_casadi_symbols_are_not_numpy(balance_net):
     out = f(V, casadi.DM.zeros(3), balance_net.spec.free_parameter_defaults())
     assert casadi.depends_on(out, V)
     assert not casadi.depends_on(out[balance_net.index("theta_ref")], V[balance_net.index("Kp")])
+
+
+def test_casadi_step_generates_c_code_that_matches_numpy(balance_net, design, tmp_path):
+    """The casadi step compiles to C (the future fast path) and the compiled code equals the numpy step."""
+    import shutil
+    import subprocess
+
+    compiler = shutil.which("gcc") or shutil.which("cc")
+    if compiler is None:
+        pytest.skip("no C compiler on PATH to build the generated code")
+    source = tmp_path / "sns_step_gen.c"
+    generator = casadi.CodeGenerator(str(source.name), {"with_header": False})
+    generator.add(balance_net.casadi_step())
+    generator.generate(str(tmp_path) + "/")
+    library = tmp_path / "sns_step_gen.so"
+    subprocess.run([compiler, "-shared", "-fPIC", "-O2", "-o", str(library), str(source)], check=True)
+    compiled = casadi.external("sns_step", str(library))
+    rng = np.random.default_rng(3)
+    p = balance_net.spec.free_parameter_defaults() * rng.uniform(0.9, 1.1, 17)
+    for _ in range(5):
+        V = balance_net.rest_state() + rng.uniform(-5.0, 25.0, (1, balance_net.n_neurons))
+        I_app = design.input_currents(rng.uniform(-8, 8), rng.uniform(0, 1000), rng.uniform(0, 1000))
+        expected = balance_net.step(V, I_app, balance_net.parameters(p), 0.2)[0]
+        np.testing.assert_allclose(
+            np.array(compiled(V[0], I_app, p, 0.2)).ravel(), expected, rtol=1e-13, atol=1e-12
+        )
