@@ -37,38 +37,39 @@ Sum_ccw / Sum_cw    ccw/cw   motor neurons: KpE_x + KdE_x (FSA addition), tonic 
 Synapses (35). "FSA" means designed here from the FSA rules and fixed; a group name means the value is
 the study's (Table 2) and is a free parameter. ``#`` are the study's synapse numbers.
 
-==========================  ==========  ====================  ==============================
-synapse                     group       rule                  study #
-==========================  ==========  ====================  ==============================
-theta_now -> err_ccw        FSA         subtraction +         -
-theta_ref -> err_ccw        FSA         subtraction -         -
-theta_ref -> err_cw         FSA         subtraction +         -
-theta_now -> err_cw         FSA         subtraction -         -
-err_ccw -> KpE_ccw          Kp_exc      multiplication 1->4   5
-err_cw -> KpE_cw            Kp_exc      multiplication 1->4   22
-Kp -> Kp_inter              Kp_inh      multiplication 2->3   16
-Kp_inter -> KpE_ccw         Kp_inh      multiplication 3->4   17
-Kp_inter -> KpE_cw          Kp_inh      multiplication 3->4   32
-theta_now -> fast, -> slow  FSA         transmission 1        -
-fast -> D_ccw, slow -> D_cw FSA         subtraction +         -
-slow -> D_ccw, fast -> D_cw FSA         subtraction -         -
-D_ccw -> KdE_ccw            Kd_exc      multiplication 1->4   10, 11
-D_cw -> KdE_cw              Kd_exc      multiplication 1->4   27, 28
-Kd -> Kd_inter              Kd_inh      multiplication 2->3   14
-Kd_inter -> KdE_ccw         Kd_inh      multiplication 3->4   15
-Kd_inter -> KdE_cw          Kd_inh      multiplication 3->4   31
-KpE_x -> Sum_x, KdE_x->Sum_x FSA        addition              -
-tension_cw -> delay_ccw     FSA         transmission          -
-tension_ccw -> delay_cw     FSA         transmission          -
-delay_x -> KtE_x            FSA         transmission (fixed)  -
-Kt -> Kt_inter              Kt_inh      multiplication 2->3   33
-Kt_inter -> KtE_ccw         Kt_inh      multiplication 3->4   34
-Kt_inter -> KtE_cw          Kt_inh      multiplication 3->4   38
-KtE_ccw -> err_ccw          Kt_exc      positive feedback     35
-KtE_cw -> err_cw            Kt_exc      positive feedback     40
-KtE_ccw -> err_cw           Kt_hyp      positive feedback     36
-KtE_cw -> err_ccw           Kt_hyp      positive feedback     39
-==========================  ==========  ====================  ==============================
+=============================  ========  ========================  ========
+synapse                        group     rule                      study #
+=============================  ========  ========================  ========
+theta_now -> err_ccw           FSA       subtraction +             -
+theta_ref -> err_ccw           FSA       subtraction -             -
+theta_ref -> err_cw            FSA       subtraction +             -
+theta_now -> err_cw            FSA       subtraction -             -
+err_ccw -> KpE_ccw             Kp_exc    multiplication 1->4       5
+err_cw -> KpE_cw               Kp_exc    multiplication 1->4       22
+Kp -> Kp_inter                 Kp_inh    multiplication 2->3       16
+Kp_inter -> KpE_ccw            Kp_inh    multiplication 3->4       17
+Kp_inter -> KpE_cw             Kp_inh    multiplication 3->4       32
+theta_now -> fast, slow        FSA       transmission 1            -
+fast -> D_ccw, slow -> D_cw    FSA       subtraction +             -
+slow -> D_ccw, fast -> D_cw    FSA       subtraction -             -
+D_ccw -> KdE_ccw               Kd_exc    multiplication 1->4       10, 11
+D_cw -> KdE_cw                 Kd_exc    multiplication 1->4       27, 28
+Kd -> Kd_inter                 Kd_inh    multiplication 2->3       14
+Kd_inter -> KdE_ccw            Kd_inh    multiplication 3->4       15
+Kd_inter -> KdE_cw             Kd_inh    multiplication 3->4       31
+KpE_x -> Sum_x                 FSA       addition                  -
+KdE_x -> Sum_x                 FSA       addition                  -
+tension_cw -> delay_ccw        FSA       transmission 1            -
+tension_ccw -> delay_cw        FSA       transmission 1            -
+delay_x -> KtE_x               FSA       transmission 1 (fixed)    -
+Kt -> Kt_inter                 Kt_inh    multiplication 2->3       33
+Kt_inter -> KtE_ccw            Kt_inh    multiplication 3->4       34
+Kt_inter -> KtE_cw             Kt_inh    multiplication 3->4       38
+KtE_ccw -> err_ccw             Kt_exc    positive feedback         35
+KtE_cw -> err_cw               Kt_exc    positive feedback         40
+KtE_ccw -> err_cw              Kt_hyp    positive feedback         36
+KtE_cw -> err_ccw              Kt_hyp    positive feedback         39
+=============================  ========  ========================  ========
 
 The study lists two synapse numbers (10-11, 27-28) for the Kd excitatory group of each half; this
 reconstruction has one excitatory synapse onto each D product, which carries both numbers.
