@@ -1,4 +1,4 @@
-"""The closed loop through the FMU: passive and FSA behaviour, batching, failures, an independent reference."""
+"""The closed loop through the FMU: passive and FSA runs, batching, failures, an independent reference."""
 
 from __future__ import annotations
 

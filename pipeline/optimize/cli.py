@@ -1,0 +1,68 @@
+"""``python -m pipeline optimize``: the study's two-stage PSO of the balance SNS.
+
+Examples
+--------
+::
+
+    python -m pipeline optimize --profile quick --out build/opt/quick
+    python -m pipeline optimize --profile paper --workers 2 --out build/opt/paper
+    python -m pipeline optimize --profile paper --resume --out build/opt/paper     # after an interruption
+
+Writes DIR/result.json (best parameters per stage, costs and cost terms, seed, profile, provenance),
+DIR/history.csv (per stage and epoch: best cost, mean cost, swarm spread), DIR/best_params.json (usable
+as `simulate --params`), the study's Tables 1-2 as DIR/table1_tonic.{csv,md} and
+DIR/table2_synapses.{csv,md}, and per stage a checkpoint, a result and a history file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from .profile import load_profile
+from .run import STAGES, run_optimization
+
+DEFAULT_FMU = Path("build/fmu/BlockPerson.fmu")
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "optimize",
+        help="two-stage, FSA-seeded PSO of the balance SNS",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--profile", default="paper", help="paper, quick, or a profile .toml file")
+    p.add_argument("--stage", choices=("tonic", "synapses", "both"), default="both")
+    p.add_argument("--seed", type=int, help="PSO random seed (overrides the profile)")
+    p.add_argument("--cost", choices=("study", "coactivation"), help="cost variant (overrides the profile)")
+    p.add_argument("--workers", type=int, help="worker processes (default: all cores)")
+    p.add_argument("--resume", action="store_true", help="continue from the checkpoints in --out")
+    p.add_argument("--fmu", type=Path, default=DEFAULT_FMU, help=f"plant FMU (default {DEFAULT_FMU})")
+    p.add_argument("--out", type=Path, required=True, help="output directory")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from fmu.freshness import is_fresh
+
+    profile = load_profile(args.profile, seed=args.seed, cost=args.cost)
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    if not args.fmu.is_file():
+        raise OSError(f"plant FMU {args.fmu} does not exist; build it with `make fmu`")
+    if args.fmu == DEFAULT_FMU and not is_fresh(args.fmu):
+        raise OSError(
+            f"{args.fmu} is stale (its Modelica or builder sources changed); rebuild it with `make fmu`"
+        )
+    stages = tuple(STAGES) if args.stage == "both" else (args.stage,)
+    try:
+        result = run_optimization(profile, args.fmu, args.out, stages, args.workers, args.resume)
+    except FileExistsError as exc:
+        raise OSError(f"{exc}; pass --resume to continue that run, or choose another --out") from exc
+    summary = {
+        s: {"start_cost": r["start_cost"], "best_cost": r["best_cost"]} for s, r in result["stages"].items()
+    }
+    print(json.dumps(summary))
+    return 0

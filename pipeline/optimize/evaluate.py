@@ -1,0 +1,99 @@
+"""Evaluate swarms of free-parameter vectors on worker processes, each owning its FMU instances.
+
+A swarm is split into contiguous chunks, one per worker; a worker runs its chunk in lockstep (one FMU
+instance per particle, one batched SNS) and keeps its closed loops between epochs. Runs do not influence
+each other (tested bit for bit), so the costs, and the PSO history, do not depend on the number of
+workers. A particle whose parameters the network refuses, or whose simulation fails, gets cost NaN,
+which the PSO turns into a penalty and logs with the parameters.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import os
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.cosim.experiment import Experiment
+from pipeline.cosim.master import ClosedLoop
+from pipeline.sns.model import SpecError
+
+log = logging.getLogger("pipeline.optimize")
+_LOOPS: dict[tuple, ClosedLoop] = {}
+
+
+def _loop(fmu_path: str, experiment: Experiment, n: int) -> ClosedLoop:
+    key = (fmu_path, repr(experiment), n)
+    if key not in _LOOPS:
+        _LOOPS[key] = ClosedLoop(fmu_path, experiment, n)
+    return _LOOPS[key]
+
+
+def evaluate_chunk(fmu_path: str, experiment: Experiment, X: np.ndarray) -> tuple[np.ndarray, list[dict]]:
+    """Costs (n,) and score dicts of free-parameter vectors X (n, n_free), run in lockstep."""
+    n = len(X)
+    costs = np.full(n, np.nan)
+    scores: list[dict] = [{} for _ in range(n)]
+    if n == 0:
+        return costs, scores
+    probe = _loop(fmu_path, experiment, 1)
+    valid = []
+    for i, x in enumerate(X):
+        try:
+            probe.network.parameters(x)
+            valid.append(i)
+        except SpecError as exc:
+            scores[i] = {"error": str(exc)}
+    if valid:
+        loop = _loop(fmu_path, experiment, len(valid))
+        trajectories = loop.run(X[valid])
+        for j, (i, score) in enumerate(zip(valid, loop.score(trajectories), strict=True)):
+            failure = trajectories.failures[j]
+            scores[i] = score.to_dict() | ({"error": failure.message} if failure else {})
+            costs[i] = score.cost
+    return costs, scores
+
+
+class SwarmEvaluator:
+    """`evaluate(X) -> costs` for the PSO, on `workers` processes (1: in this process)."""
+
+    def __init__(self, fmu_path: Path, experiment: Experiment, workers: int | None = None):
+        self.fmu_path = str(fmu_path)
+        self.experiment = experiment
+        self.workers = workers or os.cpu_count() or 1
+        if self.workers < 1:
+            raise ValueError(f"workers must be >= 1, got {self.workers}")
+        self._pool = None
+        if self.workers > 1:
+            self._pool = multiprocessing.get_context("spawn").Pool(self.workers)
+        self.evaluations = 0
+        self.last_scores: list[dict] = []
+
+    def __call__(self, X) -> np.ndarray:
+        X = np.asarray(X, dtype=float)
+        chunks = [c for c in np.array_split(np.arange(len(X)), self.workers) if len(c)]
+        jobs = [(self.fmu_path, self.experiment, X[c]) for c in chunks]
+        results = (
+            self._pool.starmap(evaluate_chunk, jobs) if self._pool else [evaluate_chunk(*j) for j in jobs]
+        )
+        costs = np.concatenate([r[0] for r in results])
+        self.last_scores = [s for r in results for s in r[1]]
+        for i, s in enumerate(self.last_scores):
+            if "error" in s:
+                log.warning("particle %d failed: %s", i, s["error"])
+        self.evaluations += len(X)
+        return costs
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.close()
+            self._pool.join()
+            self._pool = None
+
+    def __enter__(self) -> SwarmEvaluator:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

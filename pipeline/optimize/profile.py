@@ -1,0 +1,127 @@
+"""Optimization profiles (TOML): which experiment, which cost, which evaluation backend, the PSO settings.
+
+    [optimize]  experiment (built-in name or .toml path), cost ("study" | "coactivation"),
+                backend ("fmu")
+    [pso]       variant ("study" | "standard"), particles, epochs, w, c1, c2, band, seed
+
+Built-in profiles: paper (the study's settings) and quick (a few minutes on two cores).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+from pipeline.cosim.experiment import Experiment, ExperimentError, load_experiment
+from pipeline.pso import PSOConfig
+
+PROFILE_DIR = Path(__file__).resolve().parent / "profiles"
+BACKENDS = ("fmu",)
+#: weight of e_coactivation in the co-activation-aware cost (the study's cost has 0): at the FSA design
+#: e_coactivation is about a tenth of e_angles, so 5 makes avoiding co-activation worth as much as tracking
+COACTIVATION_WEIGHT = 5.0
+COSTS = ("study", "coactivation")
+
+
+class ProfileError(ValueError):
+    """A malformed optimization profile."""
+
+
+@dataclass(frozen=True)
+class Profile:
+    name: str
+    experiment: Experiment
+    cost: str
+    backend: str
+    pso: PSOConfig
+    band: float
+    source: str
+
+    def to_dict(self) -> dict:
+        return {
+            "name": self.name,
+            "experiment": self.experiment.to_dict(),
+            "cost": self.cost,
+            "backend": self.backend,
+            "pso": dataclasses.asdict(self.pso),
+            "band": self.band,
+            "source": self.source,
+        }
+
+
+_KEYS = {
+    "optimize": {"experiment": str, "cost": str, "backend": str},
+    "pso": {"variant": str, "particles": int, "epochs": int, "w": float, "c1": float, "c2": float,
+            "band": float, "seed": int},
+}  # fmt: skip
+
+
+def load_profile(name_or_path: str | Path, seed: int | None = None, cost: str | None = None) -> Profile:
+    """A built-in profile by name or a profile file; `seed` and `cost` override the file's values."""
+    path = Path(name_or_path)
+    if path.suffix != ".toml":
+        path = PROFILE_DIR / f"{name_or_path}.toml"
+        if not path.is_file():
+            known = sorted(p.stem for p in PROFILE_DIR.glob("*.toml"))
+            raise ProfileError(
+                f"unknown profile {name_or_path!r}; built-in ones are {known}, or give a .toml file"
+            )
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ProfileError(f"profile file {path} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ProfileError(f"{path}: not valid TOML: {exc}") from exc
+    unknown = sorted(set(data) - set(_KEYS))
+    if unknown:
+        raise ProfileError(f"{path}: unknown section(s) {unknown}; expected {sorted(_KEYS)}")
+    values = {}
+    for section, keys in _KEYS.items():
+        table = data.get(section, {})
+        bad = sorted(set(table) - set(keys))
+        if bad:
+            raise ProfileError(f"{path}: unknown key(s) {bad} in [{section}]; expected {sorted(keys)}")
+        for key, kind in keys.items():
+            if key in table:
+                value = table[key]
+                if kind is float and isinstance(value, int) and not isinstance(value, bool):
+                    value = float(value)
+                if not isinstance(value, kind) or isinstance(value, bool):
+                    raise ProfileError(f"{path}: {section}.{key} must be a {kind.__name__}, got {value!r}")
+                values[f"{section}.{key}"] = value
+    cost = cost if cost is not None else values.get("optimize.cost", "study")
+    if cost not in COSTS:
+        raise ProfileError(f"{path}: optimize.cost = {cost!r}; expected one of {list(COSTS)}")
+    backend = values.get("optimize.backend", "fmu")
+    if backend not in BACKENDS:
+        raise ProfileError(f"{path}: optimize.backend = {backend!r}; expected one of {list(BACKENDS)}")
+    try:
+        experiment = load_experiment(values.get("optimize.experiment", "fsa"))
+    except ExperimentError as exc:
+        raise ProfileError(f"{path}: optimize.experiment: {exc}") from exc
+    if experiment.controller != "sns":
+        raise ProfileError(
+            f"{path}: optimize.experiment must run the SNS controller, not {experiment.controller!r}"
+        )
+    if cost == "coactivation":
+        experiment = dataclasses.replace(
+            experiment, cost=dataclasses.replace(experiment.cost, weight_coactivation=COACTIVATION_WEIGHT)
+        )
+    try:
+        pso = PSOConfig(
+            variant=values.get("pso.variant", "study"),
+            n_particles=values.get("pso.particles", 20),
+            n_epochs=values.get("pso.epochs", 200),
+            w=values.get("pso.w", 0.8),
+            c1=values.get("pso.c1", 0.1),
+            c2=values.get("pso.c2", 0.1),
+            rng_seed=seed if seed is not None else values.get("pso.seed", 1),
+        )
+    except ValueError as exc:
+        raise ProfileError(f"{path}: [pso]: {exc}") from exc
+    band = values.get("pso.band", 0.2)
+    if not 0.0 < band < 1.0:
+        raise ProfileError(f"{path}: pso.band = {band!r}; expected a fraction in (0, 1)")
+    return Profile(path.stem, experiment, cost, backend, pso, band, str(path))

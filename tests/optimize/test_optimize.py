@@ -1,0 +1,137 @@
+"""The balance optimization end to end on a tiny profile: improvement, reproducibility, resume, files."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.optimize.profile import ProfileError, load_profile
+from pipeline.optimize.run import STAGES, run_optimization
+from pipeline.pso import load_checkpoint
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture()
+def tiny_profile(tmp_path):
+    experiment = tmp_path / "tiny.toml"
+    experiment.write_text(
+        '[experiment]\ncontroller = "sns"\nduration_s = 4.0\n'
+        "[cost]\nwindow_start_s = 1.0\nwindow_end_s = 4.0\n"
+    )
+    profile = tmp_path / "tiny_profile.toml"
+    profile.write_text(
+        f'[optimize]\nexperiment = "{experiment}"\ncost = "study"\nbackend = "fmu"\n'
+        '[pso]\nvariant = "study"\nparticles = 4\nepochs = 2\nseed = 3\n'
+    )
+    return profile
+
+
+def test_two_stages_lower_the_cost_and_write_every_file(plant_fmu, tiny_profile, tmp_path):
+    out = tmp_path / "opt"
+    result = run_optimization(load_profile(tiny_profile), plant_fmu, out, workers=1, progress=None)
+    tonic, synapses = result["stages"]["tonic"], result["stages"]["synapses"]
+    assert tonic["start_cost"] == pytest.approx(result["seed_cost"])
+    assert tonic["best_cost"] <= tonic["start_cost"]
+    assert synapses["start_cost"] == pytest.approx(tonic["best_cost"])
+    assert synapses["best_cost"] <= synapses["start_cost"]
+    assert synapses["best_cost"] < result["seed_cost"]  # the PSO result beats its seed
+    assert synapses["best_terms"]["cost"] == pytest.approx(synapses["best_cost"])
+    best = json.loads((out / "best_params.json").read_text())
+    seed = result["seed_parameters"]
+    # stage 1 touched only the tonic currents, stage 2 only the synapses; everything stayed in its band
+    for name, value in tonic["best_full"].items():
+        if name not in STAGES["tonic"]:
+            assert value == seed[name]
+    for name in best:
+        assert abs(best[name] - seed[name]) <= 0.2 * abs(seed[name]) + 1e-12
+    for name in (
+        "result.json",
+        "history.csv",
+        "best_params.json",
+        "table1_tonic.csv",
+        "table1_tonic.md",
+        "table2_synapses.csv",
+        "table2_synapses.md",
+    ):
+        assert (out / name).is_file(), name
+    history = (out / "history.csv").read_text().splitlines()
+    assert history[0] == "stage,epoch,best_cost,mean_cost,spread,n_penalized"
+    assert len(history) == 1 + 2 * 3  # two stages, epochs 0..2
+
+
+def test_same_seed_same_history_with_one_and_two_workers(plant_fmu, tiny_profile, tmp_path):
+    profile = load_profile(tiny_profile)
+    one = run_optimization(profile, plant_fmu, tmp_path / "one", stages=("tonic",), workers=1, progress=None)
+    two = run_optimization(profile, plant_fmu, tmp_path / "two", stages=("tonic",), workers=2, progress=None)
+    assert one["best_parameters"] == two["best_parameters"]
+    assert (tmp_path / "one" / "history.csv").read_text() == (tmp_path / "two" / "history.csv").read_text()
+
+
+def test_killed_run_resumes_to_the_uninterrupted_result(plant_fmu, tiny_profile, tmp_path):
+    profile_text = tiny_profile.read_text().replace("epochs = 2", "epochs = 6")
+    tiny_profile.write_text(profile_text)
+    reference = run_optimization(
+        load_profile(tiny_profile), plant_fmu, tmp_path / "ref", stages=("tonic",), workers=1, progress=None
+    )
+    out = tmp_path / "killed"
+    command = [
+        sys.executable,
+        "-m",
+        "pipeline",
+        "optimize",
+        "--profile",
+        str(tiny_profile),
+        "--stage",
+        "tonic",
+        "--workers",
+        "1",
+        "--fmu",
+        str(plant_fmu),
+        "--out",
+        str(out),
+    ]
+    proc = subprocess.Popen(command, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    checkpoint = out / "checkpoint_tonic.json"
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        if checkpoint.is_file() and load_checkpoint(checkpoint)[0].epochs_completed >= 2:
+            break
+        time.sleep(0.2)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert checkpoint.is_file() and not (out / "result.json").exists()
+    with pytest.raises(FileExistsError):  # a second run without --resume never overwrites the first
+        run_optimization(
+            load_profile(tiny_profile), plant_fmu, out, stages=("tonic",), workers=1, progress=None
+        )
+    resumed = run_optimization(
+        load_profile(tiny_profile), plant_fmu, out, stages=("tonic",), workers=1, resume=True, progress=None
+    )
+    assert resumed["best_parameters"] == reference["best_parameters"]
+    assert (out / "history.csv").read_text() == (tmp_path / "ref" / "history.csv").read_text()
+
+
+def test_bad_profiles_are_refused(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[pso]\nparticles = 0\n")
+    with pytest.raises(ProfileError, match=r"n_particles must be an integer >= 1"):
+        load_profile(bad)
+    bad.write_text('[optimize]\nexperiment = "passive"\n')
+    with pytest.raises(ProfileError, match="must run the SNS controller"):
+        load_profile(bad)
+    bad.write_text("[pso]\nparticle = 4\n")
+    with pytest.raises(ProfileError, match=r"unknown key\(s\) \['particle'\] in \[pso\]"):
+        load_profile(bad)
+    with pytest.raises(ProfileError, match="unknown profile 'papr'"):
+        load_profile("papr")
+    assert load_profile("quick", cost="coactivation").experiment.cost.weight_coactivation > 0
+    assert np.isclose(load_profile("paper").experiment.duration_s, 60.0)
