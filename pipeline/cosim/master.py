@@ -157,7 +157,7 @@ class ClosedLoop:
                 motor[:, 0], motor[:, 1] = out["motor_cw"], out["motor_ccw"]
 
         def record(j, y):
-            for column, (output, scale) in _RECORDED.items():
+            for column, (output, scale) in RECORDED_COLUMNS.items():
                 rec[column][:, j] = y[:, _OUT[output]] * scale
             rec["motor_v_cw_mV"][:, j] = motor[:, 0]
             rec["motor_v_ccw_mV"][:, j] = motor[:, 1]
@@ -206,7 +206,7 @@ class ClosedLoop:
         self.close()
 
 
-_RECORDED = {
+RECORDED_COLUMNS = {
     "platform_angle_deg": ("platform_angle", 180.0 / math.pi),
     "body_angle_deg": ("body_angle", 180.0 / math.pi),
     "ankle_angle_deg": ("ankle_angle", 180.0 / math.pi),

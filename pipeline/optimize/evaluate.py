@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.cosim.compiled import CompiledClosedLoop
 from pipeline.cosim.experiment import Experiment
 from pipeline.cosim.master import ClosedLoop
 from pipeline.sns.model import SpecError
@@ -24,14 +25,19 @@ log = logging.getLogger("pipeline.optimize")
 _LOOPS: dict[tuple, ClosedLoop] = {}
 
 
-def _loop(fmu_path: str, experiment: Experiment, n: int) -> ClosedLoop:
-    key = (fmu_path, repr(experiment), n)
+LOOP_CLASSES = {"fmu": ClosedLoop, "compiled": CompiledClosedLoop}
+
+
+def _loop(fmu_path: str, experiment: Experiment, n: int, backend: str = "fmu") -> ClosedLoop:
+    key = (fmu_path, repr(experiment), n, backend)
     if key not in _LOOPS:
-        _LOOPS[key] = ClosedLoop(fmu_path, experiment, n)
+        _LOOPS[key] = LOOP_CLASSES[backend](fmu_path, experiment, n)
     return _LOOPS[key]
 
 
-def evaluate_chunk(fmu_path: str, experiment: Experiment, X: np.ndarray) -> tuple[np.ndarray, list[dict]]:
+def evaluate_chunk(
+    fmu_path: str, experiment: Experiment, X: np.ndarray, backend: str = "fmu"
+) -> tuple[np.ndarray, list[dict]]:
     """Costs (n,) and score dicts of free-parameter vectors X (n, n_free), run in lockstep."""
     n = len(X)
     costs = np.full(n, np.nan)
@@ -47,7 +53,7 @@ def evaluate_chunk(fmu_path: str, experiment: Experiment, X: np.ndarray) -> tupl
         except SpecError as exc:
             scores[i] = {"error": str(exc)}
     if valid:
-        loop = _loop(fmu_path, experiment, len(valid))
+        loop = _loop(fmu_path, experiment, len(valid), backend)
         trajectories = loop.run(X[valid])
         for j, (i, score) in enumerate(zip(valid, loop.score(trajectories), strict=True)):
             failure = trajectories.failures[j]
@@ -59,7 +65,12 @@ def evaluate_chunk(fmu_path: str, experiment: Experiment, X: np.ndarray) -> tupl
 class SwarmEvaluator:
     """`evaluate(X) -> costs` for the PSO, on `workers` processes (1: in this process)."""
 
-    def __init__(self, fmu_path: Path, experiment: Experiment, workers: int | None = None):
+    def __init__(
+        self, fmu_path: Path, experiment: Experiment, workers: int | None = None, backend: str = "fmu"
+    ):
+        if backend not in LOOP_CLASSES:
+            raise ValueError(f"unknown backend {backend!r}; expected one of {list(LOOP_CLASSES)}")
+        self.backend = backend
         self.fmu_path = str(fmu_path)
         self.experiment = experiment
         self.workers = workers or os.cpu_count() or 1
@@ -74,7 +85,7 @@ class SwarmEvaluator:
     def __call__(self, X) -> np.ndarray:
         X = np.asarray(X, dtype=float)
         chunks = [c for c in np.array_split(np.arange(len(X)), self.workers) if len(c)]
-        jobs = [(self.fmu_path, self.experiment, X[c]) for c in chunks]
+        jobs = [(self.fmu_path, self.experiment, X[c], self.backend) for c in chunks]
         results = (
             self._pool.starmap(evaluate_chunk, jobs) if self._pool else [evaluate_chunk(*j) for j in jobs]
         )

@@ -1,7 +1,8 @@
 """Optimization profiles (TOML): which experiment, which cost, which evaluation backend, the PSO settings.
 
     [optimize]  experiment (built-in name or .toml path), cost ("study" | "coactivation"),
-                backend ("fmu")
+                backend ("compiled" | "fmu"), and optionally communication_step_ms and sns_step_ms, which
+                replace the experiment's steps during the search (larger, verified steps: docs/performance.md)
     [pso]       variant ("study" | "standard"), particles, epochs, w, c1, c2, band, seed
 
 Built-in profiles: paper (the study's settings) and quick (a few minutes on two cores).
@@ -14,11 +15,13 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from pipeline.cosim.experiment import Experiment, ExperimentError, load_experiment
+from pipeline.cosim.experiment import Experiment, ExperimentError, load_experiment, validate
 from pipeline.pso import PSOConfig
 
 PROFILE_DIR = Path(__file__).resolve().parent / "profiles"
-BACKENDS = ("fmu",)
+#: "fmu": the Python master stepping the FMU through fmpy; "compiled": the same FMU instances stepped by the
+#: master's loop in C with the SNS generated from the same equations (pipeline.cosim.compiled)
+BACKENDS = ("compiled", "fmu")
 #: weight of e_coactivation in the co-activation-aware cost (the study's cost has 0): at the FSA design
 #: e_coactivation is about a tenth of e_angles, so 5 makes avoiding co-activation worth as much as tracking
 COACTIVATION_WEIGHT = 5.0
@@ -52,10 +55,24 @@ class Profile:
 
 
 _KEYS = {
-    "optimize": {"experiment": str, "cost": str, "backend": str},
-    "pso": {"variant": str, "particles": int, "epochs": int, "w": float, "c1": float, "c2": float,
-            "band": float, "seed": int},
-}  # fmt: skip
+    "optimize": {
+        "experiment": str,
+        "cost": str,
+        "backend": str,
+        "communication_step_ms": float,
+        "sns_step_ms": float,
+    },
+    "pso": {
+        "variant": str,
+        "particles": int,
+        "epochs": int,
+        "w": float,
+        "c1": float,
+        "c2": float,
+        "band": float,
+        "seed": int,
+    },
+}
 
 
 def load_profile(name_or_path: str | Path, seed: int | None = None, cost: str | None = None) -> Profile:
@@ -94,7 +111,7 @@ def load_profile(name_or_path: str | Path, seed: int | None = None, cost: str | 
     cost = cost if cost is not None else values.get("optimize.cost", "study")
     if cost not in COSTS:
         raise ProfileError(f"{path}: optimize.cost = {cost!r}; expected one of {list(COSTS)}")
-    backend = values.get("optimize.backend", "fmu")
+    backend = values.get("optimize.backend", "compiled")
     if backend not in BACKENDS:
         raise ProfileError(f"{path}: optimize.backend = {backend!r}; expected one of {list(BACKENDS)}")
     try:
@@ -105,6 +122,18 @@ def load_profile(name_or_path: str | Path, seed: int | None = None, cost: str | 
         raise ProfileError(
             f"{path}: optimize.experiment must run the SNS controller, not {experiment.controller!r}"
         )
+    steps = {
+        k: values[f"optimize.{k}"]
+        for k in ("communication_step_ms", "sns_step_ms")
+        if f"optimize.{k}" in values
+    }
+    if steps:
+        simulation = dataclasses.replace(experiment.simulation, **steps)
+        experiment = dataclasses.replace(experiment, simulation=simulation)
+        try:
+            validate(experiment)
+        except ExperimentError as exc:
+            raise ProfileError(f"{path}: [optimize] steps: {exc}") from exc
     if cost == "coactivation":
         experiment = dataclasses.replace(
             experiment, cost=dataclasses.replace(experiment.cost, weight_coactivation=COACTIVATION_WEIGHT)

@@ -39,8 +39,15 @@ def _stage_files(out: Path, stage: str) -> dict[str, Path]:
     }
 
 
-def run_optimization(profile: Profile, fmu_path: Path, out: Path, stages=("tonic", "synapses"),
-                     workers: int | None = None, resume: bool = False, progress="auto") -> dict:  # fmt: skip
+def run_optimization(
+    profile: Profile,
+    fmu_path: Path,
+    out: Path,
+    stages=("tonic", "synapses"),
+    workers: int | None = None,
+    resume: bool = False,
+    progress="auto",
+) -> dict:
     """Run the requested stages in order; write the result files; return the result record."""
     out.mkdir(parents=True, exist_ok=True)
     with ClosedLoop(fmu_path, profile.experiment, 1) as probe:
@@ -49,11 +56,15 @@ def run_optimization(profile: Profile, fmu_path: Path, out: Path, stages=("tonic
         seed = spec.free_parameter_defaults()
         guid = probe.fmu.guid
         design = probe.design.to_dict()
-    context = {"fmu_guid": guid, "experiment": profile.experiment.to_dict(), "cost": profile.cost,
-               "design": design}  # fmt: skip
+    context = {
+        "fmu_guid": guid,
+        "experiment": profile.experiment.to_dict(),
+        "cost": profile.cost,
+        "design": design,
+    }
     current = seed.copy()
     stage_records = {}
-    with SwarmEvaluator(fmu_path, profile.experiment, workers) as evaluator:
+    with SwarmEvaluator(fmu_path, profile.experiment, workers, profile.backend) as evaluator:
         seed_score = _score(evaluator, seed)
         for stage in stages:
             files = _stage_files(out, stage)
@@ -65,8 +76,14 @@ def run_optimization(profile: Profile, fmu_path: Path, out: Path, stages=("tonic
             sub = subproblem(
                 names, current, STAGES[stage], band=profile.band, context=context | {"stage": stage}
             )
-            result = minimize(sub.wrap(evaluator), sub.problem, profile.pso, checkpoint=files["checkpoint"],
-                              resume=resume and files["checkpoint"].is_file(), progress=progress)  # fmt: skip
+            result = minimize(
+                sub.wrap(evaluator),
+                sub.problem,
+                profile.pso,
+                checkpoint=files["checkpoint"],
+                resume=resume and files["checkpoint"].is_file(),
+                progress=progress,
+            )
             start_score = _score(evaluator, current)
             current = sub.expand(result.best_position)
             best_score = _score(evaluator, current)
@@ -119,8 +136,16 @@ def _write_history(out: Path, stages) -> None:
             continue
         with path.open() as handle:
             for row in csv.DictReader(handle):
-                writer.writerow([stage, row["epoch"], row["best_cost"], row["mean_cost"], row["spread"],
-                                 row["n_penalized"]])  # fmt: skip
+                writer.writerow(
+                    [
+                        stage,
+                        row["epoch"],
+                        row["best_cost"],
+                        row["mean_cost"],
+                        row["spread"],
+                        row["n_penalized"],
+                    ]
+                )
     atomic_write_text(out / "history.csv", buffer.getvalue())
 
 
@@ -133,21 +158,29 @@ def tables(seed: dict[str, float], best: dict[str, float]) -> tuple[list[dict], 
     table1 = []
     for neuron in GAIN_NEURONS:
         name = f"{neuron}.I_tonic"
-        table1.append({
-            "neuron": neuron, "parameter": "I_app (nA)", "seed": seed[name], "pso": best[name],
-            "diff_percent": _diff_percent(seed[name], best[name]),
-            "study_hilts": STUDY_HILTS[name], "study_pso": STUDY_PSO[name],
-        })  # fmt: skip
+        table1.append(
+            {
+                "neuron": neuron,
+                "parameter": "I_app (nA)",
+                "seed": seed[name],
+                "pso": best[name],
+                "diff_percent": _diff_percent(seed[name], best[name]),
+                "study_hilts": STUDY_HILTS[name],
+                "study_pso": STUDY_PSO[name],
+            }
+        )
     table2 = []
     for group in SYNAPSE_GROUPS:
         row = {"group": group, "study_synapses": ", ".join(map(str, STUDY_SYNAPSE_NUMBERS[group]))}
         for field in ("E_s", "g_max"):  # mV and uS
             name = f"{group}.{field}"
             row |= {
-                f"{field}_seed": seed[name], f"{field}_pso": best[name],
+                f"{field}_seed": seed[name],
+                f"{field}_pso": best[name],
                 f"{field}_diff_percent": _diff_percent(seed[name], best[name]),
-                f"{field}_study_hilts": STUDY_HILTS[name], f"{field}_study_pso": STUDY_PSO[name],
-            }  # fmt: skip
+                f"{field}_study_hilts": STUDY_HILTS[name],
+                f"{field}_study_pso": STUDY_PSO[name],
+            }
         table2.append(row)
     return table1, table2
 

@@ -1,0 +1,86 @@
+"""The compiled evaluation path gives the same trajectories as the Python master through fmpy."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from pipeline.cosim.compiled import CompiledClosedLoop, affine_input_map
+from pipeline.cosim.experiment import experiment_from_dict
+from pipeline.cosim.master import ClosedLoop
+
+
+def experiment(duration, controller="sns", **simulation):
+    return experiment_from_dict(
+        {
+            "experiment": {"controller": controller, "duration_s": duration},
+            "cost": {"window_end_s": duration, "window_start_s": min(math.pi, duration / 2)},
+            "simulation": simulation,
+        },
+        "test",
+        "<test>",
+    )
+
+
+def parameter_sets(loop, n):
+    seed = loop.network.spec.free_parameter_defaults()
+    names = loop.network.spec.free_parameter_names()
+    sets = np.tile(seed, (n, 1))
+    for i in range(1, n):
+        sets[i, names.index("Kp.I_tonic")] *= 1 + 0.1 * i
+        sets[i, names.index("Kd_exc.g_max")] *= 1 - 0.05 * i
+    return sets
+
+
+# Both paths call the same FMU binary; the SNS differs only in floating-point evaluation order (numpy's
+# matrix products vs CasADi's generated sums), measured at 1e-13 deg over 10 s.
+ANGLE_TOL_DEG = 1e-9
+TENSION_TOL_N = 1e-6
+
+
+@pytest.mark.parametrize("steps", [{}, {"communication_step_ms": 2.0, "sns_step_ms": 1.0}])
+def test_compiled_and_python_masters_agree(plant_fmu, steps):
+    x = experiment(10.0, **steps)
+    with ClosedLoop(plant_fmu, x, 3) as python_loop:
+        sets = parameter_sets(python_loop, 3)
+        expected = python_loop.run(sets)
+        expected_scores = python_loop.score(expected)
+    with CompiledClosedLoop(plant_fmu, x, 3) as compiled_loop:
+        got = compiled_loop.run(sets)
+        got_scores = compiled_loop.score(got)
+    np.testing.assert_array_equal(got.time_s, expected.time_s)
+    for name, values in expected.data.items():
+        tol = TENSION_TOL_N if name.endswith("_N") or name.endswith("_Nm") else ANGLE_TOL_DEG
+        np.testing.assert_allclose(got.data[name], values, rtol=0, atol=tol, err_msg=name)
+    for a, b in zip(got_scores, expected_scores, strict=True):
+        assert a.cost == pytest.approx(b.cost, rel=1e-9)
+
+
+def test_compiled_passive_and_failures_match_the_python_master(plant_fmu):
+    x = experiment(3.0, "passive")
+    with ClosedLoop(plant_fmu, x) as python_loop, CompiledClosedLoop(plant_fmu, x) as compiled_loop:
+        np.testing.assert_array_equal(
+            compiled_loop.run().data["body_angle_deg"], python_loop.run().data["body_angle_deg"]
+        )
+    x = experiment(2.0, fmu_tolerance=1e-9)
+    broken = [{}, {"muscle_cw.damping": 1e-3, "muscle_cw.serial_stiffness": 1e12}]
+    with ClosedLoop(plant_fmu, x, 2) as python_loop, CompiledClosedLoop(plant_fmu, x, 2) as compiled_loop:
+        sets = parameter_sets(python_loop, 2)
+        expected, got = python_loop.run(sets, broken), compiled_loop.run(sets, broken)
+    assert got.failures[0] is None and got.failures[1] is not None
+    assert "failed" in got.failures[1].message
+    assert got.failures[1].time_s == pytest.approx(expected.failures[1].time_s)
+    np.testing.assert_allclose(
+        got.data["body_angle_deg"][0], expected.data["body_angle_deg"][0], atol=ANGLE_TOL_DEG
+    )
+    assert np.isnan(got.data["body_angle_deg"][1][-1])
+
+
+def test_the_input_map_is_the_signal_tables(plant_fmu):
+    with ClosedLoop(plant_fmu, experiment(1.0)) as loop:
+        a, b = affine_input_map(loop)
+        gain = loop.design.theta_gain_nA_per_deg
+    assert a[0, 0] == pytest.approx(gain * 180 / math.pi) and b[0] == loop.design.theta_center_nA
+    assert a[1, 1] == a[2, 2] == loop.design.tension_gain_nA_per_N
