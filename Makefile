@@ -12,7 +12,7 @@ MODELICA_SOURCES := $(shell find modelica -name '*.mo' -o -name 'package.order')
 FMU_BUILDER_SOURCES := $(shell find fmu -name '*.py' -o -name '*.c' -o -name '*.h')
 
 .DEFAULT_GOAL := help
-.PHONY: help setup fmu check-fmu reference test lint clean pipeline
+.PHONY: help setup fmu check-fmu reference test lint clean pipeline bench
 
 help: ## list the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  %-12s %s\n", $$1, $$2}'
@@ -39,6 +39,9 @@ reference: $(STAMP) ## regenerate the plant's reference CSV (CVODES) shipped in 
 	$(PY) -m fmu reference
 
 pipeline: check-fmu ## run the whole study (PROFILE=paper|quick)
+
+bench: $(FMUS) ## benchmark the evaluation paths and the paper-scale PSO (writes build/bench/results.json)
+	$(PY) -m pipeline bench --fmu $(BUILD)/fmu/BlockPerson.fmu --out $(BUILD)/bench/results.json --full
 
 test: $(STAMP) ## run all tests (builds what they need)
 	$(PY) -m pytest

@@ -186,7 +186,7 @@ def compile_binary(source_dir: Path, sources: list[str], output: Path) -> None:
         "gcc",
         "-shared",
         "-fPIC",
-        "-O2",
+        "-O3",
         "-std=c99",
         "-Wall",
         "-Wextra",

@@ -1,0 +1,251 @@
+"""``python -m pipeline bench``: time the evaluation paths and the optimization, write results.json.
+
+Measured in one run on this machine (ratios against the naive loop are the headline; absolute times move
+with the machine's load):
+
+- naive: fmpy's high-level FMU2Slave calls each step and the SNS stepped for one set at a time (numpy);
+- fmu: the product's Python master (preallocated ctypes buffers, batched SNS), P = 1 and 20;
+- compiled: the master's loop in C over the same FMU instances (pipeline.cosim.compiled), P = 1..80;
+- workers: a swarm evaluated on 1 and 2 worker processes;
+- the paper-scale PSO: projected from timed epochs and, with --full, measured once end to end;
+- peak memory (resident set of this process and its children).
+
+Short trials are timed and scaled to 60 s (the cost per step does not depend on the trial length).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import resource
+import time
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.cosim.runfiles import write_json
+
+DEFAULT_FMU = Path("build/fmu/BlockPerson.fmu")
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "bench",
+        help="benchmark the evaluation paths and the optimization",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--fmu", type=Path, default=DEFAULT_FMU)
+    p.add_argument("--out", type=Path, default=Path("build/bench/results.json"))
+    p.add_argument("--full", action="store_true", help="also run the full paper-scale PSO once")
+    p.set_defaults(func=run)
+
+
+def _experiment(duration_s: float, **steps):
+    from pipeline.cosim.experiment import load_experiment
+
+    x = load_experiment("fsa")
+    sim = dataclasses.replace(x.simulation, **steps) if steps else x.simulation
+    cost = dataclasses.replace(
+        x.cost, window_start_s=min(x.cost.window_start_s, duration_s / 2), window_end_s=duration_s
+    )
+    return dataclasses.replace(x, duration_s=duration_s, simulation=sim, cost=cost)
+
+
+def naive_loop(fmu_path: Path, duration_s: float) -> float:
+    """Seconds per simulated second: fmpy high-level calls by name each step, unbatched numpy SNS."""
+    from fmpy import read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    from pipeline.cosim.master import ClosedLoop
+
+    x = _experiment(duration_s)
+    with ClosedLoop(fmu_path, x, 1) as loop:  # for the network and the design only
+        net, design = loop.network, loop.design
+        md = read_model_description(str(fmu_path))
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        slave = FMU2Slave(
+            guid=md.guid,
+            unzipDirectory=loop.fmu._dir,
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName="naive",
+        )
+        slave.instantiate()
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
+        params = net.parameters(None)
+        h = x.simulation.communication_step_ms / 1000.0
+        n_sub = x.simulation.sns_substeps
+        dt = x.simulation.communication_step_ms / n_sub
+        outs = ["ankle_angle", "tension_cw", "tension_ccw"]
+        y = slave.getReal([vr[n] for n in outs])
+        V = net.initial_state(params)
+        start = time.perf_counter()
+        for k in range(round(duration_s / h)):
+            motor = net.outputs(V)
+            slave.setReal(
+                [vr["motor_v_cw"], vr["motor_v_ccw"]],
+                [float(motor["motor_cw"][0]), float(motor["motor_ccw"][0])],
+            )
+            slave.doStep(k * h, h)
+            currents = design.input_currents(math.degrees(y[0]), y[1], y[2])
+            for _ in range(n_sub):
+                V = net.step(V, currents, params, dt=dt)
+            y = slave.getReal([vr[n] for n in outs])
+        elapsed = time.perf_counter() - start
+        slave.terminate()
+        slave.freeInstance()
+    return elapsed / duration_s
+
+
+def loop_seconds(loop_class, fmu_path: Path, n_sets: int, duration_s: float, **steps) -> float:
+    """Wall seconds of one batch of n_sets trials, per simulated second."""
+    x = _experiment(duration_s, **steps)
+    with loop_class(fmu_path, x, n_sets) as loop:
+        free = np.tile(loop.network.spec.free_parameter_defaults(), (n_sets, 1))
+        loop.run(free)  # warm-up: compilation caches, page faults
+        start = time.perf_counter()
+        loop.run(free)
+        return (time.perf_counter() - start) / duration_s
+
+
+def swarm_seconds(
+    fmu_path: Path, workers: int, n_particles: int, duration_s: float, backend: str, **steps
+) -> float:
+    from pipeline.optimize.evaluate import SwarmEvaluator
+
+    x = _experiment(duration_s, **steps)
+    with SwarmEvaluator(fmu_path, x, workers, backend) as evaluator:
+        from pipeline.cosim.master import ClosedLoop
+
+        with ClosedLoop(fmu_path, x, 1) as probe:
+            seed = probe.network.spec.free_parameter_defaults()
+        rng = np.random.default_rng(0)
+        X = seed * (1 + 0.1 * rng.uniform(-1, 1, (n_particles, seed.size)))
+        evaluator(X)  # warm-up (worker start-up, compilation)
+        start = time.perf_counter()
+        evaluator(X)
+        return time.perf_counter() - start
+
+
+def peak_memory_mib() -> dict[str, float]:
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
+    return {"self_MiB": own, "largest_child_MiB": children}
+
+
+def run(args: argparse.Namespace) -> int:
+    from pipeline.cosim.compiled import CompiledClosedLoop
+    from pipeline.cosim.master import ClosedLoop
+    from pipeline.optimize.profile import load_profile
+
+    if not args.fmu.is_file():
+        raise OSError(f"plant FMU {args.fmu} does not exist; build it with `make fmu`")
+    fmu = args.fmu
+    trial = 60.0
+    results: dict = {"trial_s": trial, "timings": {}}
+    rows = []
+
+    def add(name, per_sim_second, n_sets, steps_ms):
+        per_trial = per_sim_second * trial
+        us_per_step = per_sim_second / (1000.0 / steps_ms) / n_sets * 1e6
+        entry = {
+            "batch": n_sets,
+            "batch_wall_s_per_60s_trial": per_trial,
+            "trials_per_s": n_sets / per_trial,
+            "us_per_step_per_set": us_per_step,
+            "communication_step_ms": steps_ms,
+        }
+        results["timings"][name] = entry
+        rows.append((name, n_sets, per_trial, n_sets / per_trial, us_per_step))
+
+    add("naive (fmpy high-level, unbatched SNS)", naive_loop(fmu, 2.0), 1, 1.0)
+    add("fmu path (Python master), P=1", loop_seconds(ClosedLoop, fmu, 1, 3.0), 1, 1.0)
+    add("fmu path (Python master), P=20", loop_seconds(ClosedLoop, fmu, 20, 1.0), 20, 1.0)
+    for n in (1, 5, 20, 80):
+        add(
+            f"compiled, default steps, P={n}",
+            loop_seconds(CompiledClosedLoop, fmu, n, 10.0 if n < 20 else 3.0),
+            n,
+            1.0,
+        )
+    search = {"communication_step_ms": 2.0, "sns_step_ms": 1.0}
+    for n in (1, 5, 20, 80):
+        add(
+            f"compiled, search steps (2 ms/1 ms), P={n}",
+            loop_seconds(CompiledClosedLoop, fmu, n, 10.0 if n < 20 else 3.0, **search),
+            n,
+            2.0,
+        )
+    naive = results["timings"]["naive (fmpy high-level, unbatched SNS)"]["us_per_step_per_set"]
+    for entry in results["timings"].values():
+        entry["speedup_vs_naive_per_simulated_second"] = (
+            naive * (1.0 / 1.0) / (entry["us_per_step_per_set"] * (1.0 / entry["communication_step_ms"]))
+        )
+
+    one = swarm_seconds(fmu, 1, 40, 5.0, "compiled", **search)
+    two = swarm_seconds(fmu, 2, 40, 5.0, "compiled", **search)
+    results["workers"] = {
+        "particles": 40,
+        "trial_s": 5.0,
+        "one_worker_s": one,
+        "two_workers_s": two,
+        "speedup": one / two,
+    }
+    profile = load_profile("paper")
+    epoch = swarm_seconds(fmu, 2, profile.pso.n_particles, trial, profile.backend, **search)
+    epochs = 2 * (profile.pso.n_epochs + 1)
+    results["paper_pso_projection"] = {
+        "epoch_s": epoch,
+        "epochs": epochs,
+        "projected_wall_s": epoch * epochs,
+        "workers": 2,
+    }
+    if args.full:
+        from pipeline.optimize.run import run_optimization
+
+        out = args.out.parent / "paper_pso"
+        import shutil
+
+        shutil.rmtree(out, ignore_errors=True)
+        start = time.perf_counter()
+        record = run_optimization(profile, fmu, out, workers=2, progress=None)
+        results["paper_pso_measured"] = {
+            "wall_s": time.perf_counter() - start,
+            "workers": 2,
+            "best_cost": record["stages"]["synapses"]["best_cost"],
+            "seed_cost": record["seed_cost"],
+        }
+    results["peak_memory"] = peak_memory_mib()
+    write_json(args.out, results)
+
+    print(
+        f"{'path':52s} {'batch':>5s} {'s/60s batch':>12s} {'trials/s':>9s} {'us/step/set':>12s} "
+        f"{'x naive':>8s}"
+    )
+    for name, n, per_trial, rate, us in rows:
+        print(
+            f"{name:52s} {n:5d} {per_trial:12.3f} {rate:9.2f} {us:12.2f} "
+            f"{results['timings'][name]['speedup_vs_naive_per_simulated_second']:8.1f}"
+        )
+    w = results["workers"]
+    print(
+        f"swarm of 40 (5 s trials): 1 worker {w['one_worker_s']:.2f} s, "
+        f"2 workers {w['two_workers_s']:.2f} s, speed-up {w['speedup']:.2f}"
+    )
+    p = results["paper_pso_projection"]
+    print(
+        f"paper PSO: {p['epoch_s']:.2f} s per epoch x {p['epochs']} epochs = "
+        f"{p['projected_wall_s'] / 60:.1f} min projected"
+    )
+    if "paper_pso_measured" in results:
+        print(f"paper PSO measured: {results['paper_pso_measured']['wall_s'] / 60:.1f} min")
+    m = results["peak_memory"]
+    print(
+        f"peak memory: {m['self_MiB']:.0f} MiB (this process), "
+        f"{m['largest_child_MiB']:.0f} MiB (largest worker)"
+    )
+    print(f"wrote {args.out}")
+    return 0
