@@ -1,0 +1,86 @@
+"""The `frequency` analysis: run the sweep, linearize, evaluate Peterka, write the files."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.cosim.experiment import load_experiment
+from pipeline.cosim.master import ClosedLoop
+from pipeline.cosim.params import load_params
+from pipeline.cosim.runfiles import write_json
+from pipeline.provenance import record
+
+from .bode import bode_figure, save_figure
+from .frequency import write_frf_csv
+from .linearize import linearize
+from .response import (
+    PETERKA_BAND_HZ,
+    Sweep,
+    comparison,
+    empirical_response,
+    linear_curve,
+    linear_summary,
+    peterka_curve,
+    peterka_for,
+)
+
+
+def run_frequency(
+    fmu_path: Path, experiment_name: str, params_path: Path | None, amplitude_deg: float, freq_hz, out: Path
+) -> dict:
+    if not Path(fmu_path).is_file():
+        raise OSError(f"plant FMU {fmu_path} does not exist; build it with `make fmu`")
+    if not 0 < amplitude_deg <= 4:
+        raise ValueError(f"--amplitude-deg = {amplitude_deg}; expected 0 < value <= 4 deg")
+    experiment = load_experiment(experiment_name)
+    sweep = (
+        Sweep(amplitude_deg=amplitude_deg) if not freq_hz else Sweep(tuple(sorted(freq_hz)), amplitude_deg)
+    )
+    if any(not PETERKA_BAND_HZ[0] / 2 <= f <= 5.0 for f in sweep.freq_hz):
+        raise ValueError(f"sweep frequencies {sweep.freq_hz} must lie in [0.0085, 5] Hz")
+    out.mkdir(parents=True, exist_ok=True)
+    with ClosedLoop(fmu_path, experiment, 1) as loop:
+        free = (
+            loop.network.spec.free_parameter_defaults()
+            if params_path is None
+            else load_params(params_path, loop.network.spec)
+        )
+        lin = linearize(loop, free)
+        peterka = peterka_for(loop.plant_constants)
+        constants = dataclasses.asdict(loop.plant_constants)
+    empirical, failures = empirical_response(fmu_path, experiment, free, sweep)
+    f = empirical.freq_hz
+    curves = {
+        "empirical": empirical,
+        "linearized": linear_curve(lin, f),
+        "peterka": peterka_curve(peterka, f),
+    }
+    write_frf_csv(
+        out / "frequency_response.csv",
+        list(curves.values()),
+        include_coherence=True,
+        phase_reference="peterka",
+    )
+    dense = np.geomspace(0.01, 3.0, 200)
+    figure = bode_figure(
+        [peterka_curve(peterka, dense), linear_curve(lin, dense), empirical],
+        title=f"Body sway / platform tilt ({amplitude_deg:g} deg sweep)",
+        band_hz=PETERKA_BAND_HZ,
+        phase_reference="peterka",
+    )
+    save_figure(figure, out / "bode")
+    write_json(out / "peterka.json", peterka.to_record())
+    write_json(out / "linearization.json", linear_summary(lin))
+    summary = {
+        "comparison": comparison({k: v for k, v in curves.items() if k != "peterka"}, curves["peterka"]),
+        "sweep": dataclasses.asdict(sweep) | {"duration_s": sweep.duration_s},
+        "failed_frequencies": failures,
+        "plant_constants": constants,
+        "parameters": dict(zip(loop.network.spec.free_parameter_names(), map(float, free), strict=True)),
+        "provenance": record({"fmu": Path(fmu_path), **({"params": params_path} if params_path else {})}),
+    }
+    write_json(out / "comparison.json", summary)
+    return summary

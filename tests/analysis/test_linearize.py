@@ -1,0 +1,160 @@
+"""Linearization of plant and SNS: against finite differences, and against the small-amplitude response."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import casadi as ca
+import control
+import numpy as np
+import pytest
+
+from analysis.linearize import half_cycle_points, linearize
+from analysis.response import Sweep, empirical_response, linear_curve
+from pipeline.cosim.compiled import affine_input_map
+from pipeline.cosim.experiment import load_experiment
+from pipeline.cosim.master import ClosedLoop
+from pipeline.cosim.signals import PLANT_OUTPUTS
+
+#: a motor-neuron idle of -56 mV (4 nA bias) gives the muscles enough force slope for a stable linear loop
+BIASED = {"sum_bias_nA": 4.0}
+
+
+def experiment(design=None):
+    x = load_experiment("fsa")
+    return dataclasses.replace(x, design=dict(design or {}))
+
+
+@pytest.fixture(scope="module")
+def biased(plant_fmu):
+    with ClosedLoop(plant_fmu, experiment(BIASED)) as loop:
+        yield loop, linearize(loop)
+
+
+def test_half_cycle_jacobians_equal_finite_differences_inside_their_pieces(biased):
+    loop, lin = biased
+    net = loop.network
+    v_op = np.array([lin.operating_point["sns_voltages_mV"][n] for n in net.neuron_names])
+    a_map, b_map = affine_input_map(loop)
+    y_op = np.array([lin.operating_point["plant_outputs"][n] for n in PLANT_OUTPUTS])
+    i_op = a_map @ y_op + b_map
+    params = net.parameters(None)
+    free = net.spec.free_parameter_defaults()
+    # points inside each half-cycle's pieces (1e-6 mV off every threshold); central differences with a
+    # 1e-8 mV step then never straddle a kink, and use the numpy equations (not casadi)
+    h = 1e-8
+    numeric = []
+    for v_side in half_cycle_points(net, v_op, free, nudge=1e-6):
+        jac = np.empty((net.n_neurons, net.n_neurons))
+        for j in range(net.n_neurons):
+            dv = np.zeros(net.n_neurons)
+            dv[j] = h
+            plus = net.derivative((v_side + dv)[None, :], i_op[None, :], params)[0]
+            minus = net.derivative((v_side - dv)[None, :], i_op[None, :], params)[0]
+            jac[:, j] = (plus - minus) / (2 * h) * 1000.0  # per ms -> per s
+        numeric.append(jac)
+    # terms proportional to (V_post - E_s) at a shunting synapse scale with the offset: 1e-6 mV moves them
+    # by ~2e-4 per s; the finite differences' rounding is of the same order
+    for key, jac in zip(("A_ccw_active_per_s", "A_cw_active_per_s"), numeric, strict=True):
+        np.testing.assert_allclose(lin.sns_matrices[key], jac, rtol=1e-3, atol=1e-3)
+    # and the kinks matter: the CCW-active Jacobian differs from the CW-active one
+    assert np.max(np.abs(numeric[0] - numeric[1])) > 1.0
+
+
+@pytest.mark.parametrize("freq_hz", [0.1, 1.5])
+def test_linear_sns_is_the_describing_function_of_the_nonlinear_network(biased, freq_hz):
+    # the network alone, a small sinusoid on the theta_now current: the fundamental of each motor neuron
+    loop, lin = biased
+    net = loop.network
+    a_map, b_map = affine_input_map(loop)
+    y_op = np.array([lin.operating_point["plant_outputs"][n] for n in PLANT_OUTPUTS])
+    i_op = a_map @ y_op + b_map
+    v_op = np.array([lin.operating_point["sns_voltages_mV"][n] for n in net.neuron_names])
+    sns = control.ss(
+        lin.sns_matrices["A_per_s"], lin.sns_matrices["B_per_s"][:, :1], lin.sns_matrices["C"], 0
+    )
+    amplitude, dt = 0.01, 2e-4  # nA (0.01 deg), s
+    t = np.arange(0.0, 3.0 / freq_hz + 5.0, dt)
+    current = np.tile(i_op, (t.size, 1))
+    current[:, 0] += amplitude * np.sin(2 * np.pi * freq_hz * t)
+    voltages = net.simulate(current[:-1], dt=dt * 1000, V0=v_op[None, :])[:, 0, :]
+    linear = control.forced_response(sns, t, amplitude * np.sin(2 * np.pi * freq_hz * t), X0=0).outputs
+    window = t > t[-1] - 2.0 / freq_hz
+    basis = np.column_stack(
+        [
+            np.sin(2 * np.pi * freq_hz * t[window]),
+            np.cos(2 * np.pi * freq_hz * t[window]),
+            np.ones(window.sum()),
+        ]
+    )
+    for j, name in enumerate(("Sum_ccw", "Sum_cw")):
+        nonlinear = voltages[:, net.index(name)] - v_op[net.index(name)]
+        c_nl = np.linalg.lstsq(basis, nonlinear[window], rcond=None)[0]
+        c_lin = np.linalg.lstsq(basis, linear[j][window], rcond=None)[0]
+        h_nl, h_lin = complex(c_nl[0], c_nl[1]), complex(c_lin[0], c_lin[1])
+        assert abs(h_nl) == pytest.approx(abs(h_lin), rel=0.02), name
+        assert abs(np.degrees(np.angle(h_nl / h_lin))) < 2.0, name
+
+
+def test_plant_jacobian_equals_central_differences(biased, plant_fmu):
+    loop, lin = biased
+    from analysis.linearize import _parameter_values, _plant_model
+
+    model = _plant_model()
+    p = _parameter_values(model, loop)
+    f = ca.Function(
+        "f",
+        [model.x, model.u],
+        [ca.substitute(model.xdot, ca.vertcat(model.time, model.p), ca.vertcat(0, p))],
+    )
+    x_op = np.array([lin.operating_point["states"][n] for n in model.states])
+    u_op = np.zeros(len(model.inputs))
+    for name, value in lin.operating_point["motor_voltages_mV"].items():
+        u_op[model.inputs.index(name)] = value
+    for matrix, point, size in (("A", x_op, len(x_op)), ("B", u_op, len(u_op))):
+        numeric = np.empty((len(x_op), size))
+        for j in range(size):
+            step = 1e-6 * max(1.0, abs(point[j]))
+            d = np.zeros(size)
+            d[j] = step
+            args_p = (x_op + d, u_op) if matrix == "A" else (x_op, u_op + d)
+            args_m = (x_op - d, u_op) if matrix == "A" else (x_op, u_op - d)
+            numeric[:, j] = (np.array(f(*args_p)).ravel() - np.array(f(*args_m)).ravel()) / (2 * step)
+        scale = np.abs(numeric).max()
+        np.testing.assert_allclose(lin.plant_matrices[matrix], numeric, rtol=1e-5, atol=1e-7 * scale)
+
+
+def test_linearized_and_empirical_responses_agree_at_small_amplitude(biased, plant_fmu):
+    loop, lin = biased
+    sweep = Sweep(
+        freq_hz=(0.1, 0.5, 1.5),
+        amplitude_deg=0.02,
+        transient_periods=2,
+        analysis_periods=3,
+        min_transient_s=6.0,
+    )
+    empirical, failures = empirical_response(
+        plant_fmu, experiment(BIASED), loop.network.spec.free_parameter_defaults(), sweep
+    )
+    assert failures == []
+    linear = linear_curve(lin, empirical.freq_hz)
+    # the describing function ignores the harmonics the rectifiers make, which the closed loop feeds back:
+    # measured: gain 1.5 %, 0.5 % and 14 %, phase 0.4, 1.8 and 9.2 deg at 0.1, 0.5 and 1.5 Hz; the same
+    # at 0.1 ms communication steps, so it is the describing function, not the co-simulation
+    np.testing.assert_allclose(np.abs(empirical.response), np.abs(linear.response), rtol=0.16)
+    phase_error = np.degrees(np.angle(empirical.response / linear.response))
+    assert np.all(np.abs(phase_error) < 10.0), phase_error
+    assert np.all(empirical.coherence > 0.99)
+
+
+def test_the_study_design_is_linearly_unstable_at_upright(plant_fmu):
+    # motor neurons idling at rest: the sigmoid's slope there (about 6 N/mV) gives a restoring stiffness far
+    # below m*g*h, so the linearized loop falls; the nonlinear loop balances on the steeper parts instead
+    with ClosedLoop(plant_fmu, experiment()) as loop:
+        lin = linearize(loop)
+    assert lin.operating_point["motor_voltages_mV"]["motor_v_cw"] == pytest.approx(-60.0, abs=1e-6)
+    assert np.max(lin.poles().real) > 0.5
+    stiffness = -lin.plant_matrices["A"][1, 0] * loop.plant_constants.inertia_kg_m2  # passive part only
+    assert stiffness < 0  # gravity wins in the plant alone (positive real pole without the controller)
+    assert math.isfinite(stiffness)
