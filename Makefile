@@ -38,7 +38,55 @@ check-fmu: $(FMUS) ## validate the FMUs, measure their accuracy, run their confo
 reference: $(STAMP) ## regenerate the plant's reference CSV (CVODES) shipped in modelica/ (explicit only)
 	$(PY) -m fmu reference
 
-pipeline: check-fmu ## run the whole study (PROFILE=paper|quick)
+PROFILE ?= paper
+RUN := $(BUILD)/pipeline/$(PROFILE)
+PROFILE_FILE := $(firstword $(wildcard pipeline/optimize/profiles/$(PROFILE).toml) $(PROFILE))
+PLANT := $(BUILD)/fmu/BlockPerson.fmu
+SIM := $(PY) -m pipeline simulate --profile $(PROFILE) --fmu $(PLANT)
+OPT := $(PY) -m pipeline optimize --profile $(PROFILE) --fmu $(PLANT) --resume
+FREQ := $(PY) -m analysis frequency --profile $(PROFILE) --fmu $(PLANT)
+
+$(RUN)/check/accuracy.json: $(FMUS)
+	$(PY) -m fmu check $(FMUS)
+	$(PY) -m fmu accuracy $(PLANT) --out $@
+
+$(RUN)/runs/passive/summary.json: $(PLANT) $(PROFILE_FILE) $(RUN)/check/accuracy.json
+	$(SIM) --controller passive --out $(@D)
+
+$(RUN)/runs/fsa/summary.json: $(PLANT) $(PROFILE_FILE) $(RUN)/check/accuracy.json
+	$(SIM) --out $(@D)
+
+$(RUN)/analysis_pre/comparison.json: $(PLANT) $(PROFILE_FILE) $(RUN)/check/accuracy.json
+	$(FREQ) --out $(@D)
+
+$(RUN)/opt/stage_tonic.json: $(PLANT) $(PROFILE_FILE) $(RUN)/check/accuracy.json
+	$(OPT) --stage tonic --out $(@D)
+
+$(RUN)/opt/result.json: $(RUN)/opt/stage_tonic.json
+	$(OPT) --stage synapses --out $(@D)
+
+$(RUN)/opt_coactivation/result.json: $(PLANT) $(PROFILE_FILE) $(RUN)/check/accuracy.json
+	$(OPT) --cost coactivation --out $(@D)
+
+$(RUN)/runs/pso/summary.json: $(RUN)/opt/result.json
+	$(SIM) --params $(RUN)/opt/best_params.json --out $(@D)
+
+$(RUN)/runs/pso_coactivation/summary.json: $(RUN)/opt_coactivation/result.json
+	$(SIM) --params $(RUN)/opt_coactivation/best_params.json --out $(@D)
+
+$(RUN)/analysis_post/comparison.json: $(RUN)/opt/result.json
+	$(FREQ) --params $(RUN)/opt/best_params.json --out $(@D)
+
+$(RUN)/network.svg: $(STAMP)
+	$(PY) -m pipeline network --diagram $@
+
+$(BUILD)/pipeline/report/index.html: $(RUN)/runs/passive/summary.json $(RUN)/runs/fsa/summary.json \
+		$(RUN)/analysis_pre/comparison.json $(RUN)/runs/pso/summary.json $(RUN)/runs/pso_coactivation/summary.json \
+		$(RUN)/analysis_post/comparison.json $(RUN)/network.svg
+	$(PY) -m analysis report --run-dir $(RUN) --out $(@D) --results $(BUILD)/pipeline/results.json
+
+pipeline: $(BUILD)/pipeline/report/index.html ## run the whole study (PROFILE=paper|quick): build/pipeline/report/index.html
+	@echo "report: $(BUILD)/pipeline/report/index.html, numbers: $(BUILD)/pipeline/results.json"
 
 bench: $(FMUS) ## benchmark the evaluation paths and the paper-scale PSO (writes build/bench/results.json)
 	$(PY) -m pipeline bench --fmu $(BUILD)/fmu/BlockPerson.fmu --out $(BUILD)/bench/results.json --full

@@ -1,7 +1,9 @@
 """``python -m analysis``: pre-/post-optimization analysis of the SNS closed loop.
 
-    python -m analysis frequency [--params FILE.json] [--experiment fsa] [--amplitude-deg 1]
-                                 [--freq 0.02 0.05 ...] --out DIR
+    python -m analysis frequency [--params FILE.json] [--experiment fsa | --profile quick]
+                                 [--amplitude-deg 1] [--freq 0.02 0.05 ...] --out DIR
+    python -m analysis report --run-dir build/pipeline/quick --out build/pipeline/report
+                              --results build/pipeline/results.json
 
 Writes DIR/frequency_response.csv (freq_hz, then gain in dB and phase in degrees of each curve: the
 empirical closed loop, the linearized closed loop and Peterka's model, with the empirical coherence),
@@ -27,17 +29,33 @@ def main(argv: list[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("frequency", help="frequency response against Peterka's model")
     p.add_argument("--params", type=Path, help="free parameters (JSON), default: the FSA/Hilts design")
-    p.add_argument("--experiment", default="fsa", help="experiment whose design and steps are used")
-    p.add_argument("--amplitude-deg", type=float, default=1.0, help="platform amplitude of the sweep")
+    source = p.add_mutually_exclusive_group()
+    source.add_argument("--experiment", default="fsa", help="experiment whose design and steps are used")
+    source.add_argument("--profile", help="an optimization profile: its experiment and its [analysis] sweep")
+    p.add_argument("--amplitude-deg", type=float, help="platform amplitude of the sweep (default 1)")
     p.add_argument("--freq", type=float, nargs="+", help="sweep frequencies, Hz")
     p.add_argument("--fmu", type=Path, default=DEFAULT_FMU)
     p.add_argument("--out", type=Path, required=True)
+    r = sub.add_parser("report", help="the pipeline's HTML report and results.json from a run directory")
+    r.add_argument("--run-dir", type=Path, required=True, help="the pipeline's run directory")
+    r.add_argument("--out", type=Path, required=True, help="report directory (index.html)")
+    r.add_argument("--results", type=Path, required=True, help="path of results.json")
     args = parser.parse_args(argv)
+    if args.command == "report":
+        from .report import ReportError, build_report
+
+        try:
+            build_report(args.run_dir, args.out, args.results)
+        except ReportError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        print(f"wrote {args.out / 'index.html'} and {args.results}")
+        return 0
     try:
         from .report_frequency import run_frequency
 
         summary = run_frequency(
-            args.fmu, args.experiment, args.params, args.amplitude_deg, args.freq, args.out
+            args.fmu, args.experiment, args.params, args.amplitude_deg, args.freq, args.out, profile=args.profile
         )
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import time
 from pathlib import Path
 
 import numpy as np
@@ -29,16 +30,34 @@ from .response import (
 
 
 def run_frequency(
-    fmu_path: Path, experiment_name: str, params_path: Path | None, amplitude_deg: float, freq_hz, out: Path
+    fmu_path: Path,
+    experiment_name: str,
+    params_path: Path | None,
+    amplitude_deg: float | None,
+    freq_hz,
+    out: Path,
+    profile: str | None = None,
 ) -> dict:
+    """Sweep, linearize, evaluate Peterka's model, write the files; settings from a profile if given."""
+    started = time.perf_counter()
     if not Path(fmu_path).is_file():
         raise OSError(f"plant FMU {fmu_path} does not exist; build it with `make fmu`")
+    settings = {}
+    if profile is not None:
+        from pipeline.optimize.profile import load_profile
+
+        loaded = load_profile(profile)
+        experiment, settings = loaded.base_experiment, dict(loaded.sweep)
+    else:
+        experiment = load_experiment(experiment_name)
+    if amplitude_deg is not None:
+        settings["amplitude_deg"] = amplitude_deg
+    if freq_hz:
+        settings["freq_hz"] = tuple(sorted(freq_hz))
+    sweep = Sweep(**settings)
+    amplitude_deg = sweep.amplitude_deg
     if not 0 < amplitude_deg <= 4:
-        raise ValueError(f"--amplitude-deg = {amplitude_deg}; expected 0 < value <= 4 deg")
-    experiment = load_experiment(experiment_name)
-    sweep = (
-        Sweep(amplitude_deg=amplitude_deg) if not freq_hz else Sweep(tuple(sorted(freq_hz)), amplitude_deg)
-    )
+        raise ValueError(f"sweep amplitude {amplitude_deg} deg; expected 0 < value <= 4 deg")
     if any(not PETERKA_BAND_HZ[0] / 2 <= f <= 5.0 for f in sweep.freq_hz):
         raise ValueError(f"sweep frequencies {sweep.freq_hz} must lie in [0.0085, 5] Hz")
     out.mkdir(parents=True, exist_ok=True)
@@ -82,5 +101,6 @@ def run_frequency(
         "parameters": dict(zip(loop.network.spec.free_parameter_names(), map(float, free), strict=True)),
         "provenance": record({"fmu": Path(fmu_path), **({"params": params_path} if params_path else {})}),
     }
+    summary["wall_time_s"] = time.perf_counter() - started
     write_json(out / "comparison.json", summary)
     return summary

@@ -7,6 +7,10 @@ Examples
     python -m pipeline simulate --experiment passive --out build/runs/passive
     python -m pipeline simulate --experiment fsa --out build/runs/fsa
     python -m pipeline simulate --experiment my.toml --params best_params.json --out build/runs/mine
+    python -m pipeline simulate --profile quick --controller passive --out build/runs/quick_passive
+
+With --profile the experiment is the profile's, at its own (simulation) steps; --controller switches
+between the SNS and no neural drive.
 
 Writes DIR/trajectory.csv, DIR/summary.json (cost terms, metrics, parameters, provenance) and the
 figures DIR/orientation.{png,svg} and DIR/tensions.{png,svg}.
@@ -15,7 +19,9 @@ figures DIR/orientation.{png,svg} and DIR/tensions.{png,svg}.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import time
 from pathlib import Path
 
 from pipeline.provenance import record
@@ -35,7 +41,12 @@ def register(subparsers) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--experiment", required=True, help="passive, fsa, or an experiment .toml file")
+    source = p.add_mutually_exclusive_group(required=True)
+    source.add_argument("--experiment", help="passive, fsa, fsa_quick, or an experiment .toml file")
+    source.add_argument(
+        "--profile", help="use the experiment of an optimization profile (paper, quick, FILE)"
+    )
+    p.add_argument("--controller", choices=("sns", "passive"), help="override the experiment's controller")
     p.add_argument("--params", type=Path, help="free parameters (JSON: name -> value), e.g. best_params.json")
     p.add_argument("--fmu", type=Path, default=DEFAULT_FMU, help=f"plant FMU (default {DEFAULT_FMU})")
     p.add_argument("--out", type=Path, required=True, help="output directory")
@@ -45,7 +56,15 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from fmu.freshness import is_fresh
 
-    experiment = load_experiment(args.experiment)
+    started = time.perf_counter()
+    if args.profile:
+        from pipeline.optimize.profile import load_profile
+
+        experiment = load_profile(args.profile).base_experiment
+    else:
+        experiment = load_experiment(args.experiment)
+    if args.controller:
+        experiment = dataclasses.replace(experiment, controller=args.controller)
     if not args.fmu.is_file():
         raise OSError(f"plant FMU {args.fmu} does not exist; build it with `make fmu`")
     if args.fmu == DEFAULT_FMU and not is_fresh(args.fmu):
@@ -76,6 +95,7 @@ def run(args: argparse.Namespace) -> int:
             "fmu_guid": loop.fmu.guid,
             "provenance": record({"fmu": args.fmu, **({"params": args.params} if args.params else {})}),
         }
+        summary["wall_time_s"] = time.perf_counter() - started
         write_json(args.out / "summary.json", summary)
         figures.save(figures.orientation_figure({experiment.name: run_data}), args.out / "orientation")
         figures.save(

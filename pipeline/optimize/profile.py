@@ -4,6 +4,8 @@
                 backend ("compiled" | "fmu"), and optionally communication_step_ms and sns_step_ms, which
                 replace the experiment's steps during the search (larger, verified steps: docs/performance.md)
     [pso]       variant ("study" | "standard"), particles, epochs, w, c1, c2, band, seed
+    [analysis]  the frequency sweep of the pipeline: freq_hz (list), amplitude_deg, transient_periods,
+                analysis_periods, min_transient_s
 
 Built-in profiles: paper (the study's settings) and quick (a few minutes on two cores).
 """
@@ -34,18 +36,25 @@ class ProfileError(ValueError):
 
 @dataclass(frozen=True)
 class Profile:
+    """An optimization profile. `experiment` is what the search evaluates (with the search steps);
+    `base_experiment` is the same experiment at its own steps, on which results are re-simulated."""
+
     name: str
     experiment: Experiment
+    base_experiment: Experiment
     cost: str
     backend: str
     pso: PSOConfig
     band: float
     source: str
+    sweep: dict
 
     def to_dict(self) -> dict:
         return {
             "name": self.name,
             "experiment": self.experiment.to_dict(),
+            "base_experiment": self.base_experiment.to_dict(),
+            "sweep": self.sweep,
             "cost": self.cost,
             "backend": self.backend,
             "pso": dataclasses.asdict(self.pso),
@@ -71,6 +80,13 @@ _KEYS = {
         "c2": float,
         "band": float,
         "seed": int,
+    },
+    "analysis": {
+        "freq_hz": list,
+        "amplitude_deg": float,
+        "transient_periods": int,
+        "analysis_periods": int,
+        "min_transient_s": float,
     },
 }
 
@@ -122,6 +138,10 @@ def load_profile(name_or_path: str | Path, seed: int | None = None, cost: str | 
         raise ProfileError(
             f"{path}: optimize.experiment must run the SNS controller, not {experiment.controller!r}"
         )
+    if cost == "coactivation":
+        weighted = dataclasses.replace(experiment.cost, weight_coactivation=COACTIVATION_WEIGHT)
+        experiment = dataclasses.replace(experiment, cost=weighted)
+    base_experiment = experiment
     steps = {
         k: values[f"optimize.{k}"]
         for k in ("communication_step_ms", "sns_step_ms")
@@ -134,10 +154,6 @@ def load_profile(name_or_path: str | Path, seed: int | None = None, cost: str | 
             validate(experiment)
         except ExperimentError as exc:
             raise ProfileError(f"{path}: [optimize] steps: {exc}") from exc
-    if cost == "coactivation":
-        experiment = dataclasses.replace(
-            experiment, cost=dataclasses.replace(experiment.cost, weight_coactivation=COACTIVATION_WEIGHT)
-        )
     try:
         pso = PSOConfig(
             variant=values.get("pso.variant", "study"),
@@ -153,4 +169,9 @@ def load_profile(name_or_path: str | Path, seed: int | None = None, cost: str | 
     band = values.get("pso.band", 0.2)
     if not 0.0 < band < 1.0:
         raise ProfileError(f"{path}: pso.band = {band!r}; expected a fraction in (0, 1)")
-    return Profile(path.stem, experiment, cost, backend, pso, band, str(path))
+    sweep = {k.split(".", 1)[1]: v for k, v in values.items() if k.startswith("analysis.")}
+    if "freq_hz" in sweep:
+        if not sweep["freq_hz"] or not all(isinstance(f, (int, float)) and f > 0 for f in sweep["freq_hz"]):
+            raise ProfileError(f"{path}: analysis.freq_hz must be a non-empty list of frequencies > 0 Hz")
+        sweep["freq_hz"] = tuple(float(f) for f in sweep["freq_hz"])
+    return Profile(path.stem, experiment, base_experiment, cost, backend, pso, band, str(path), sweep)

@@ -12,6 +12,7 @@ import csv
 import io
 import json
 import math
+import time
 from pathlib import Path
 
 import numpy as np
@@ -49,6 +50,7 @@ def run_optimization(
     progress="auto",
 ) -> dict:
     """Run the requested stages in order; write the result files; return the result record."""
+    started = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
     with ClosedLoop(fmu_path, profile.experiment, 1) as probe:
         spec = probe.network.spec
@@ -64,6 +66,11 @@ def run_optimization(
     }
     current = seed.copy()
     stage_records = {}
+    previous = _stage_files(out, "tonic")["result"]
+    if "tonic" not in stages and previous.is_file():  # stage 2 alone continues from stage 1's best
+        done = json.loads(previous.read_text())
+        current = np.array([done["best_full"][n] for n in names])
+        stage_records["tonic"] = done
     with SwarmEvaluator(fmu_path, profile.experiment, workers, profile.backend) as evaluator:
         seed_score = _score(evaluator, seed)
         for stage in stages:
@@ -104,6 +111,7 @@ def run_optimization(
             write_json(files["result"], stage_records[stage])
     best = dict(zip(names, map(float, current), strict=True))
     record_ = {
+        "wall_time_s": time.perf_counter() - started,
         "profile": profile.to_dict(),
         "seed": profile.pso.rng_seed,
         "stages": {s: {k: v for k, v in r.items() if k != "pso"} for s, r in stage_records.items()},
@@ -115,7 +123,7 @@ def run_optimization(
     }
     write_json(out / "result.json", record_)
     write_json(out / "best_params.json", best)
-    _write_history(out, stages)
+    _write_history(out, tuple(stage_records))
     write_tables(out, record_["seed_parameters"], best)
     return record_
 
