@@ -55,7 +55,13 @@ def main(argv: list[str] | None = None) -> int:
         from .report_frequency import run_frequency
 
         summary = run_frequency(
-            args.fmu, args.experiment, args.params, args.amplitude_deg, args.freq, args.out, profile=args.profile
+            args.fmu,
+            args.experiment,
+            args.params,
+            args.amplitude_deg,
+            args.freq,
+            args.out,
+            profile=args.profile,
         )
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
