@@ -149,16 +149,23 @@ def _history(path: Path) -> dict[str, np.ndarray]:
     }
 
 
-def _curves(path: Path) -> dict[str, FRFCurve]:
+def _curves(path: Path, labels=("empirical", "linearized", "peterka")) -> dict[str, FRFCurve]:
     table = _read_csv(path)
     f = table["freq_hz"]
     curves = {}
-    for label in ("empirical", "linearized", "peterka"):
+    for label in labels:
         gain = 10 ** (table[f"{label}_gain_db"] / 20)
         phase = np.radians(table[f"{label}_phase_deg"])
         coherence = table.get(f"{label}_coherence")
         curves[label] = FRFCurve(label, f, gain * np.exp(1j * phase), coherence, method="table")
     return curves
+
+
+def _with_models(directory: Path) -> dict[str, FRFCurve]:
+    """The sweep's curves, plus the model curves on a dense grid (keys '<label>_dense')."""
+    curves = _curves(directory / "frequency_response.csv")
+    dense = _curves(directory / "frequency_response_models.csv", ("linearized", "peterka"))
+    return curves | {f"{k}_dense": v for k, v in dense.items()}
 
 
 def _bode_figure(pre: dict[str, FRFCurve], post: dict[str, FRFCurve]):
@@ -173,7 +180,8 @@ def _bode_figure(pre: dict[str, FRFCurve], post: dict[str, FRFCurve]):
         ),
     }
     for (label, when), style in styles.items():
-        curve = (pre if when == "pre" else post)[label]
+        source = pre if when == "pre" else post
+        curve = source.get(f"{label}_dense", source[label])
         ax_g.semilogx(curve.freq_hz, curve.gain_db, **style)
         ax_p.semilogx(curve.freq_hz, np.degrees(np.angle(curve.response)), **style)
     for ax in (ax_g, ax_p):
@@ -300,10 +308,7 @@ def build_report(run_dir: Path, out_dir: Path, results_path: Path) -> dict:
         "study cost": _history(run_dir / "opt" / "history.csv"),
         "co-activation cost": _history(run_dir / "opt_coactivation" / "history.csv"),
     }
-    pre, post = (
-        _curves(run_dir / "analysis_pre" / "frequency_response.csv"),
-        _curves(run_dir / "analysis_post" / "frequency_response.csv"),
-    )
+    pre, post = _with_models(run_dir / "analysis_pre"), _with_models(run_dir / "analysis_post")
     cmp_pre = _read_json(run_dir / "analysis_pre" / "comparison.json")
     cmp_post = _read_json(run_dir / "analysis_post" / "comparison.json")
     lin_pre = _read_json(run_dir / "analysis_pre" / "linearization.json")

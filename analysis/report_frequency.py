@@ -84,8 +84,10 @@ def run_frequency(
         phase_reference="peterka",
     )
     dense = np.geomspace(0.01, 3.0, 200)
+    models = [peterka_curve(peterka, dense), linear_curve(lin, dense)]
+    write_frf_csv(out / "frequency_response_models.csv", models, phase_reference="peterka")
     figure = bode_figure(
-        [peterka_curve(peterka, dense), linear_curve(lin, dense), empirical],
+        [*models, empirical],
         title=f"Body sway / platform tilt ({amplitude_deg:g} deg sweep)",
         band_hz=PETERKA_BAND_HZ,
         phase_reference="peterka",

@@ -1,0 +1,93 @@
+"""End to end: `make pipeline PROFILE=quick` in a fresh build directory produces every artifact."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def test_quick_pipeline_produces_every_artifact(tmp_path):
+    build = tmp_path / "build"
+    stamp = tmp_path / "environment-ready"
+    stamp.touch()  # this interpreter's environment stands in for .venv
+    command = [
+        "make",
+        "pipeline",
+        "PROFILE=quick",
+        f"BUILD={build}",
+        f"PY={sys.executable}",
+        f"STAMP={stamp}",
+    ]
+    done = subprocess.run(command, cwd=REPO, capture_output=True, text=True, timeout=1800)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+
+    run = build / "pipeline" / "quick"
+    for path in [
+        build / "fmu" / "BlockPerson.fmu",
+        run / "check" / "accuracy.json",
+        *[
+            run / "runs" / n / f
+            for n in ("passive", "fsa", "pso", "pso_coactivation")
+            for f in ("trajectory.csv", "summary.json", "orientation.png", "tensions.svg")
+        ],
+        *[
+            run / d / f
+            for d in ("analysis_pre", "analysis_post")
+            for f in (
+                "frequency_response.csv",
+                "peterka.json",
+                "linearization.json",
+                "comparison.json",
+                "bode.svg",
+            )
+        ],
+        *[
+            run / d / f
+            for d in ("opt", "opt_coactivation")
+            for f in (
+                "result.json",
+                "history.csv",
+                "best_params.json",
+                "table1_tonic.md",
+                "table2_synapses.csv",
+            )
+        ],
+        run / "network.svg",
+    ]:
+        assert path.is_file() and path.stat().st_size > 0, path
+
+    page = (build / "pipeline" / "report" / "index.html").read_text()
+    for heading in (
+        "Fig. 3",
+        "Fig. 4",
+        "Table 1",
+        "Table 2",
+        "PSO convergence",
+        "Peterka",
+        "The network",
+        "Assumptions and departures",
+        "Provenance",
+    ):
+        assert heading in page, heading
+    assert page.count("data:image/png;base64,") == 4 and "<svg" in page
+    assert not re.search(r"""(src|href)=["']https?://""", page)  # self-contained: nothing is fetched
+
+    results = json.loads((build / "pipeline" / "results.json").read_text())
+    runs = results["runs"]
+    assert runs["passive"]["max_abs_ankle_angle_deg"] > 7.5  # slumped onto a stop
+    assert runs["fsa"]["max_abs_ankle_angle_deg"] < 4.0  # the FSA design keeps the body off the stops
+    assert runs["pso"]["cost"] < runs["fsa"]["cost"]  # the optimized controller does better
+    stages = results["optimization"]["study cost"]["stages"]
+    assert stages["synapses"]["best_cost"] <= stages["tonic"]["best_cost"] <= stages["tonic"]["start_cost"]
+    band = results["frequency_response_vs_peterka"]["fsa"]["empirical"]["band (0.017-2.23 Hz)"]
+    assert math.isfinite(band["rms_gain_error_db"]) and math.isfinite(band["rms_phase_error_deg"])
+
+    # a second make finds everything up to date and does nothing
+    again = subprocess.run(command, cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0 and "python -m" not in again.stdout.replace("report: ", "")
