@@ -53,5 +53,5 @@ def test_bad_experiment_files_are_refused(tmp_path, text, fragment):
 
 
 def test_unknown_experiment_names_list_the_builtin_ones():
-    with pytest.raises(ExperimentError, match=r"unknown experiment 'fas'.*\['fsa', 'passive'"):
+    with pytest.raises(ExperimentError, match=r"unknown experiment 'fas'.*'fsa', 'fsa_quick', 'passive'"):
         load_experiment("fas")
