@@ -12,7 +12,7 @@ MODELICA_SOURCES := $(shell find modelica -name '*.mo' -o -name 'package.order')
 FMU_BUILDER_SOURCES := $(shell find fmu -name '*.py' -o -name '*.c' -o -name '*.h')
 
 .DEFAULT_GOAL := help
-.PHONY: help setup fmu check-fmu reference test lint clean pipeline bench
+.PHONY: help setup fmu check-fmu reference test lint clean pipeline bench analysis pso report
 
 help: ## list the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  %-12s %s\n", $$1, $$2}'
@@ -84,6 +84,12 @@ $(BUILD)/pipeline/report/index.html: $(RUN)/runs/passive/summary.json $(RUN)/run
 		$(RUN)/analysis_pre/comparison.json $(RUN)/runs/pso/summary.json $(RUN)/runs/pso_coactivation/summary.json \
 		$(RUN)/analysis_post/comparison.json $(RUN)/network.svg
 	$(PY) -m analysis report --run-dir $(RUN) --out $(@D) --results $(BUILD)/pipeline/results.json
+
+analysis: $(RUN)/analysis_pre/comparison.json ## pre-PSO analysis: linearization, frequency response vs Peterka
+
+pso: $(RUN)/opt/result.json $(RUN)/opt_coactivation/result.json ## both two-stage optimizations of PROFILE
+
+report: $(BUILD)/pipeline/report/index.html ## the report (runs every step it needs)
 
 pipeline: $(BUILD)/pipeline/report/index.html ## run the whole study (PROFILE=paper|quick): build/pipeline/report/index.html
 	@echo "report: $(BUILD)/pipeline/report/index.html, numbers: $(BUILD)/pipeline/results.json"
