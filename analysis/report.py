@@ -30,7 +30,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from pipeline.cosim.runfiles import atomic_write_text, write_json  # noqa: E402
+from pipeline.cosim.runfiles import write_json  # noqa: E402
+from pipeline.files import atomic_write_text  # noqa: E402
 
 from .frequency import FRFCurve  # noqa: E402
 from .response import BANDS_HZ, PETERKA_BAND_HZ  # noqa: E402

@@ -179,8 +179,13 @@ def generate_sources(model: ExplicitModel, guid: str, out_dir: Path) -> list[str
     return ["fmu_unity.c"]
 
 
-def compile_binary(source_dir: Path, sources: list[str], output: Path) -> None:
-    """Compile the shared library with gcc; only the FMI functions stay visible."""
+def compile_shared_library(
+    sources: list[Path], output: Path, include_dirs: list[Path], hide_symbols: bool
+) -> None:
+    """Compile C sources into a shared library with gcc (-O3, C99, the FMI headers on the include path).
+
+    hide_symbols: export only what the sources mark visible (the FMI functions of an FMU).
+    """
     output.parent.mkdir(parents=True, exist_ok=True)
     command = [
         "gcc",
@@ -191,10 +196,9 @@ def compile_binary(source_dir: Path, sources: list[str], output: Path) -> None:
         "-Wall",
         "-Wextra",
         "-Wno-unused-parameter",
-        "-fvisibility=hidden",
-        f"-I{HEADER_DIR}",
-        f"-I{source_dir}",
-        *[str(source_dir / s) for s in sources],
+        *(["-fvisibility=hidden"] if hide_symbols else []),
+        *[f"-I{d}" for d in [HEADER_DIR, *include_dirs]],
+        *[str(s) for s in sources],
         "-o",
         str(output),
         "-lm",
@@ -260,7 +264,10 @@ def build_fmu(name: str, out_dir: Path, modelica_dir: Path = MODELICA_DIR) -> Bu
     with tempfile.TemporaryDirectory(prefix=f"{identifier}-") as tmp:
         root = Path(tmp)
         sources = generate_sources(model, guid, root / "sources")
-        compile_binary(root / "sources", sources, root / "binaries" / PLATFORM / f"{identifier}.so")
+        binary = root / "binaries" / PLATFORM / f"{identifier}.so"
+        compile_shared_library(
+            [root / "sources" / f for f in sources], binary, [root / "sources"], hide_symbols=True
+        )
         deps = dependency_pattern(model)
         xml = model_description_xml(model, guid, deps, source_files=sources, tool=_tool_name())
         (root / "modelDescription.xml").write_text(xml)

@@ -13,7 +13,6 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
-import subprocess
 import tempfile
 from ctypes import POINTER, c_double, c_int, c_long, c_longlong, c_uint, c_void_p
 from pathlib import Path
@@ -21,7 +20,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from fmu.build import HEADER_DIR
+from fmu.build import compile_shared_library
 
 from .master import RECORDED_COLUMNS, ClosedLoop, Trajectories
 from .plant import Failure
@@ -81,23 +80,9 @@ def _build_library(function: ca.Function) -> Path:
             return target
         target.parent.mkdir(parents=True, exist_ok=True)
         tmp_target = target.with_suffix(f".{os.getpid()}.tmp")
-        command = [
-            "gcc",
-            "-O2",
-            "-shared",
-            "-fPIC",
-            "-std=c99",
-            f"-I{HEADER_DIR}",
-            f"-I{tmp}",
-            str(C_SOURCE),
-            str(Path(tmp) / "sns_comm.c"),
-            "-o",
-            str(tmp_target),
-            "-lm",
-        ]
-        result = subprocess.run(command, capture_output=True, text=True)
-        if result.returncode != 0:
-            raise RuntimeError(f"compiling the closed-loop library failed:\n{result.stderr}")
+        compile_shared_library(
+            [C_SOURCE, Path(tmp) / "sns_comm.c"], tmp_target, [Path(tmp)], hide_symbols=False
+        )
         os.replace(tmp_target, target)  # concurrent builders write the same bytes; the last rename wins
         return target
 

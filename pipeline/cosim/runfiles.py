@@ -1,31 +1,15 @@
-"""Result files: written atomically (temporary file + rename), in formats that cannot run code."""
+"""Result files: written atomically (pipeline.files), in formats that cannot run code (JSON, CSV)."""
 
 from __future__ import annotations
 
 import csv
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
-
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write text to path through a temporary file in the same directory and an atomic rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as handle:
-            handle.write(text)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+from pipeline.files import atomic_write_text
 
 
 def _plain(value):

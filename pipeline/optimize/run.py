@@ -18,7 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.cosim.master import ClosedLoop
-from pipeline.cosim.runfiles import atomic_write_text, write_json
+from pipeline.cosim.runfiles import write_json
+from pipeline.files import atomic_write_text
 from pipeline.provenance import record
 from pipeline.pso import PSOResult, minimize, subproblem
 from pipeline.sns.balance import GAIN_NEURONS, STUDY_HILTS, STUDY_PSO, STUDY_SYNAPSE_NUMBERS, SYNAPSE_GROUPS

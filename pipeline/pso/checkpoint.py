@@ -12,9 +12,10 @@ depending on how JSON re-serializes numbers.
 import hashlib
 import json
 import os
-import tempfile
 
 import numpy as np
+
+from pipeline.files import atomic_write_bytes
 
 from .result import PSOResult
 
@@ -30,45 +31,6 @@ class CheckpointError(ValueError):
 
 class CheckpointMismatchError(CheckpointError):
     """A valid checkpoint that belongs to a different run (problem or hyperparameters differ)."""
-
-
-def _fsync_directory(directory):
-    # Makes the rename itself durable; not every platform can open a directory.
-    try:
-        fd = os.open(directory, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
-def atomic_write_bytes(path, data):
-    """Write ``data`` to ``path`` so that a reader sees the old file or the new one, never a mixture.
-
-    The bytes go to a temporary file in the same directory, are flushed and fsynced, and the file is
-    renamed over ``path`` with ``os.replace`` (atomic on POSIX and Windows).
-    """
-    path = os.fspath(path)
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=os.path.basename(path) + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        # Also on KeyboardInterrupt: never leave a stray temporary file behind.
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    _fsync_directory(directory)
 
 
 def encode_checkpoint(result, rng_state):

@@ -11,21 +11,10 @@ import pytest
 from fmu.causalize import causalize
 from fmu.modelica import load_model
 from fmu.reference import CvodesStepper, parameter_vector
-from pipeline.cosim.experiment import experiment_from_dict
 from pipeline.cosim.master import ClosedLoop
 from pipeline.cosim.signals import PLANT_OUTPUTS, sns_input_currents
 
-
-def experiment(duration=6.0, controller="sns", **simulation):
-    return experiment_from_dict(
-        {
-            "experiment": {"controller": controller, "duration_s": duration},
-            "cost": {"window_end_s": duration, "window_start_s": min(math.pi, duration / 2)},
-            "simulation": simulation,
-        },
-        "test",
-        "<test>",
-    )
+from .common import short_experiment as experiment
 
 
 def test_passive_body_slumps_onto_a_stop_and_stays(plant_fmu):

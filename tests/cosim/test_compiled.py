@@ -8,20 +8,9 @@ import numpy as np
 import pytest
 
 from pipeline.cosim.compiled import CompiledClosedLoop, affine_input_map
-from pipeline.cosim.experiment import experiment_from_dict
 from pipeline.cosim.master import ClosedLoop
 
-
-def experiment(duration, controller="sns", **simulation):
-    return experiment_from_dict(
-        {
-            "experiment": {"controller": controller, "duration_s": duration},
-            "cost": {"window_end_s": duration, "window_start_s": min(math.pi, duration / 2)},
-            "simulation": simulation,
-        },
-        "test",
-        "<test>",
-    )
+from .common import short_experiment as experiment
 
 
 def parameter_sets(loop, n):

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from fmpy import read_model_description, simulate_fmu
 
+from fmu.accuracy import reference_case, simulate_reference_case
 from fmu.build import HEADER_DIR
-from fmu.reference import REFERENCE_DIR, read_csv
 
 REPO = Path(__file__).resolve().parents[2]
 EXAMPLE_SIGNALS = {
@@ -47,26 +47,9 @@ def test_model_exchange_and_cosimulation_agree_on_the_examples(example_fmus, exa
         assert _band_violation(cs[name], me[name], 1e-4, 1e-5) <= 1.0, name
 
 
-def _reference_inputs():
-    table = read_csv(REFERENCE_DIR / "BlockPerson_in.csv")
-    return np.array(
-        list(zip(table["time"], table["motor_v_cw"], table["motor_v_ccw"], strict=True)),
-        dtype=[("time", float), ("motor_v_cw", float), ("motor_v_ccw", float)],
-    )
-
-
 def test_cosimulation_reproduces_the_shipped_cvodes_reference(plant_fmu):
-    reference = read_csv(REFERENCE_DIR / "BlockPerson_ref.csv")
-    inputs = _reference_inputs()
-    step = float(inputs["time"][1] - inputs["time"][0])
-    result = simulate_fmu(
-        str(plant_fmu),
-        fmi_type="CoSimulation",
-        stop_time=float(inputs["time"][-1]),
-        output_interval=step,
-        input=inputs,
-        relative_tolerance=1e-8,
-    )
+    _, reference = reference_case()
+    result = simulate_reference_case(plant_fmu, 1e-8)
     np.testing.assert_allclose(result["time"], reference["time"], atol=1e-12)
     for name in reference:
         if name != "time":
