@@ -130,26 +130,12 @@ class CompiledClosedLoop(ClosedLoop):
         self._w = np.zeros(max(self._function.sz_w(), 1))
 
     def run(self, free_parameters=None, plant_overrides=None) -> Trajectories:
-        x, sim = self.experiment, self.experiment.simulation
-        free = self.network.spec.free_parameter_defaults() if free_parameters is None else free_parameters
-        free = np.ascontiguousarray(np.atleast_2d(np.asarray(free, dtype=float)))
-        if free.shape[0] != self.n_sets:
-            raise ValueError(
-                f"this closed loop runs {self.n_sets} parameter sets at once, got {free.shape[0]}"
-            )
-        params = self.network.parameters(free)
+        sim = self.experiment.simulation
         h_s = sim.communication_step_ms / 1000.0
-        n_steps = round(x.duration_s / h_s)
+        n_steps = round(self.experiment.duration_s / h_s)
         n_rec = n_steps // sim.record_every + 1
-        passive = x.controller == "passive"
-        start = self.start_values()
-        overrides = [{}] * self.n_sets if plant_overrides is None else list(plant_overrides)
-        y = np.ascontiguousarray(self.plant.start([{**start, **o} for o in overrides], sim.fmu_tolerance))
-        V = np.ascontiguousarray(self.network.initial_state(params, I_app=sns_input_currents(self.design, y)))
-        motor = np.full((self.n_sets, 2), self.plant_constants.rest_voltage_mV)
-        if not passive:
-            out = self.network.outputs(V)
-            motor[:, 0], motor[:, 1] = out["motor_cw"], out["motor_ccw"]
+        state = self.start_run(free_parameters, plant_overrides)
+        free, y, V, motor, passive = state.free, state.y, state.voltages, state.motor, state.passive
         n_out = len(PLANT_OUTPUTS)
         record = np.empty((self.n_sets, n_rec, n_out + 2))
         record[:, 0, :n_out], record[:, 0, n_out:] = y, motor

@@ -78,6 +78,7 @@ class PlantConstants:
             m, g, h, inertia, d_cw, d_ccw = s.getReal([fmu.vr[n] for n in names])
         finally:
             s.freeInstance()
+            s.message_log.close()
         if d_cw != d_ccw:
             raise ValueError(f"the cost assumes equal moment arms; the FMU has {d_cw} and {d_ccw} m")
         return cls(m, g, h, inertia, d_cw, fmu.start_value("motor_v_cw"))
@@ -98,6 +99,24 @@ class Trajectories:
     @property
     def n_runs(self) -> int:
         return len(self.failures)
+
+
+@dataclass
+class RunStart:
+    """The state of P runs at t = 0: parameters, plant outputs, SNS voltages, motor voltages."""
+
+    free: np.ndarray
+    params: object  # pipeline.sns.network.NetworkParams
+    y: np.ndarray
+    voltages: np.ndarray
+    motor: np.ndarray
+    passive: bool
+
+    def update_motor(self, network) -> None:
+        """Motor voltages from the SNS; passive runs keep the resting potential (no neural drive)."""
+        if not self.passive:
+            out = network.outputs(self.voltages)
+            self.motor[:, 0], self.motor[:, 1] = out["motor_cw"], out["motor_ccw"]
 
 
 class ClosedLoop:
@@ -127,55 +146,63 @@ class ClosedLoop:
             "body.angle": math.radians(x.body_angle_deg),
         }
 
-    def run(self, free_parameters=None, plant_overrides=None) -> Trajectories:
-        """Run the experiment for free-parameter vectors (P, n_free) (None: the design's own values).
+    def start_run(self, free_parameters=None, plant_overrides=None) -> RunStart:
+        """Check the parameter sets, initialize every FMU instance and the SNS: the state at t = 0.
 
-        plant_overrides: optional sequence of P mappings of extra plant start values, one per run.
-
-        A run whose plant fails (an FMU error, non-finite values) stops there: its failure is recorded
-        and its samples from then on are NaN; the other runs go on.
+        free_parameters: (P, n_free) vectors (None: the design's own values); plant_overrides: optional
+        sequence of P mappings of extra plant start values, one per run.
         """
-        x, sim = self.experiment, self.experiment.simulation
+        sim = self.experiment.simulation
         free = self.network.spec.free_parameter_defaults() if free_parameters is None else free_parameters
-        free = np.atleast_2d(np.asarray(free, dtype=float))
+        free = np.ascontiguousarray(np.atleast_2d(np.asarray(free, dtype=float)))
         if free.shape[0] != self.n_sets:
             raise ValueError(
                 f"this closed loop runs {self.n_sets} parameter sets at once, got {free.shape[0]}"
             )
         params = self.network.parameters(free)
+        start = self.start_values()
+        overrides = [{}] * self.n_sets if plant_overrides is None else list(plant_overrides)
+        y = np.ascontiguousarray(self.plant.start([{**start, **o} for o in overrides], sim.fmu_tolerance))
+        voltages = np.ascontiguousarray(
+            self.network.initial_state(params, I_app=sns_input_currents(self.design, y))
+        )
+        motor = np.full((self.n_sets, 2), self.plant_constants.rest_voltage_mV)
+        passive = self.experiment.controller == "passive"
+        run = RunStart(free, params, y, voltages, motor, passive)
+        run.update_motor(self.network)
+        return run
+
+    def run(self, free_parameters=None, plant_overrides=None) -> Trajectories:
+        """Run the experiment for free-parameter vectors (see start_run).
+
+        A run whose plant fails (an FMU error, non-finite values) stops there: its failure is recorded
+        and its samples from then on are NaN; the other runs go on.
+        """
+        sim = self.experiment.simulation
         h_s = sim.communication_step_ms / MS_PER_S
         dt_sns = sim.communication_step_ms / sim.sns_substeps
-        n_steps = round(x.duration_s / h_s)
+        n_steps = round(self.experiment.duration_s / h_s)
         n_rec = n_steps // sim.record_every + 1
         rec = {name: np.empty((self.n_sets, n_rec)) for name in TRAJECTORY_COLUMNS[1:]}
-        passive = x.controller == "passive"
-        motor = np.full((self.n_sets, 2), self.plant_constants.rest_voltage_mV)
-
-        def update_motor(v):
-            if not passive:  # passive: no neural drive, the motor neurons stay at the resting potential
-                out = self.network.outputs(v)
-                motor[:, 0], motor[:, 1] = out["motor_cw"], out["motor_ccw"]
+        state = self.start_run(free_parameters, plant_overrides)
 
         def record(j, y):
             for column, (output, scale) in RECORDED_COLUMNS.items():
                 rec[column][:, j] = y[:, _OUT[output]] * scale
-            rec["motor_v_cw_mV"][:, j] = motor[:, 0]
-            rec["motor_v_ccw_mV"][:, j] = motor[:, 1]
+            rec["motor_v_cw_mV"][:, j] = state.motor[:, 0]
+            rec["motor_v_ccw_mV"][:, j] = state.motor[:, 1]
 
-        start = self.start_values()
-        overrides = [{}] * self.n_sets if plant_overrides is None else list(plant_overrides)
-        y = self.plant.start([{**start, **o} for o in overrides], sim.fmu_tolerance)
-        voltages = self.network.initial_state(params, I_app=sns_input_currents(self.design, y))
-        update_motor(voltages)
+        y, voltages = state.y, state.voltages
         record(0, y)
         for k in range(n_steps):
             # a failed run's plant outputs are NaN from then on, and so are its currents and voltages
-            currents = None if passive else sns_input_currents(self.design, y)
-            y = self.plant.step(k * h_s, h_s, motor)
-            if not passive:
+            currents = None if state.passive else sns_input_currents(self.design, y)
+            y = self.plant.step(k * h_s, h_s, state.motor)
+            if not state.passive:
                 for _ in range(sim.sns_substeps):
-                    voltages = self.network.step(voltages, currents, params, dt=dt_sns)
-                update_motor(voltages)
+                    voltages = self.network.step(voltages, currents, state.params, dt=dt_sns)
+                state.voltages = voltages
+                state.update_motor(self.network)
             if (k + 1) % sim.record_every == 0:
                 record((k + 1) // sim.record_every, y)
         time_s = np.arange(n_rec) * (sim.record_every * h_s)
