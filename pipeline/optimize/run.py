@@ -69,17 +69,13 @@ def run_optimization(
     stage_records = {}
     previous = _stage_files(out, "tonic")["result"]
     if "tonic" not in stages and previous.is_file():  # stage 2 alone continues from stage 1's best
-        done = json.loads(previous.read_text())
-        current = np.array([done["best_full"][n] for n in names])
-        stage_records["tonic"] = done
+        stage_records["tonic"], current = _finished_stage(previous, names)
     with SwarmEvaluator(fmu_path, profile.experiment, workers, profile.backend) as evaluator:
         seed_score = _score(evaluator, seed)
         for stage in stages:
             files = _stage_files(out, stage)
             if resume and files["result"].is_file():
-                done = json.loads(files["result"].read_text())
-                current = np.array([done["best_full"][n] for n in names])
-                stage_records[stage] = done
+                stage_records[stage], current = _finished_stage(files["result"], names)
                 continue
             sub = subproblem(
                 names, current, STAGES[stage], band=profile.band, context=context | {"stage": stage}
@@ -127,6 +123,12 @@ def run_optimization(
     _write_history(out, tuple(stage_records))
     write_tables(out, record_["seed_parameters"], best)
     return record_
+
+
+def _finished_stage(path: Path, names) -> tuple[dict, np.ndarray]:
+    """A finished stage's record and its best full parameter vector."""
+    done = json.loads(path.read_text())
+    return done, np.array([done["best_full"][n] for n in names])
 
 
 def _score(evaluator: SwarmEvaluator, x: np.ndarray) -> dict:
