@@ -114,10 +114,6 @@ def half_cycle_points(net, v_op: np.ndarray, free, nudge: float = KINK_NUDGE_MV)
     return points
 
 
-def motor_cols_of(idx_in: dict, motor_names) -> list[int]:
-    return [idx_in[n] for n in motor_names]
-
-
 def linearize(loop: ClosedLoop, free_parameters=None) -> Linearization:
     """Linearize plant and SNS of `loop` (its design and experiment) at upright, platform still."""
     model = _plant_model()
@@ -129,6 +125,14 @@ def linearize(loop: ClosedLoop, free_parameters=None) -> Linearization:
     idx_in = {n: model.inputs.index(n) for n in model.inputs}
     out_rows = [model.algebraics.index(n) for n in PLANT_OUTPUTS]
     motor_names = ("motor_v_cw", "motor_v_ccw")
+    motor_cols = [idx_in[n] for n in motor_names]
+
+    def plant_inputs(motor, zeros):
+        """The driven plant's input vector: platform still, the given motor voltages."""
+        u = zeros(model.u.numel())
+        for col, value in zip(motor_cols, motor, strict=True):
+            u[col] = value
+        return u
 
     # plant functions of (x, u) with the driven platform at rest
     f_plant = ca.Function(
@@ -148,9 +152,7 @@ def linearize(loop: ClosedLoop, free_parameters=None) -> Linearization:
     # operating point: plant states and SNS voltages with every derivative zero, platform still
     xs = ca.SX.sym("x", model.x.numel())
     vs = ca.SX.sym("V", net.n_neurons)
-    u = ca.SX.zeros(model.u.numel())
-    for j, n in enumerate(motor_names):
-        u[idx_in[n]] = vs[out_index[j]]
+    u = plant_inputs([vs[k] for k in out_index], ca.SX.zeros)
     y = g_plant(xs, u)
     currents = ca.mtimes(ca.DM(a_map), y) + ca.DM(b_map)
     residual = ca.vertcat(f_plant(xs, u), dvdt(vs, currents, free))
@@ -173,14 +175,12 @@ def linearize(loop: ClosedLoop, free_parameters=None) -> Linearization:
     x_guess = np.array([100.0 if "tension" in n else 0.0 for n in model.states])
     v_guess = net.steady_state(np.zeros((1, len(PLANT_OUTPUTS))) @ a_map.T + b_map, net.parameters(free))[0]
     for _ in range(50):
-        u_guess = np.zeros(model.u.numel())
-        for j, n in enumerate(motor_names):
-            u_guess[idx_in[n]] = v_guess[out_index[j]]
+        u_guess = plant_inputs(v_guess[out_index], np.zeros)
         try:
             x_guess = np.array(plant_root(x_guess, u_guess)).ravel()
         except RuntimeError as exc:
             raise RuntimeError(
-                f"no plant steady state for motor voltages {u_guess[motor_cols_of(idx_in, motor_names)]} mV "
+                f"no plant steady state for motor voltages {u_guess[motor_cols]} mV "
                 "(a latched or saturated muscle?); the upright operating point does not exist for this design"
             ) from exc
         y_guess = np.array(g_plant(x_guess, u_guess)).ravel()
@@ -196,9 +196,7 @@ def linearize(loop: ClosedLoop, free_parameters=None) -> Linearization:
     res_norm = float(np.max(np.abs(np.array(ca.Function("r", [ca.vertcat(xs, vs)], [residual])(solution)))))
     if not res_norm < 1e-8:
         raise RuntimeError(f"the upright operating point was not found (residual {res_norm:.3g})")
-    u_op = np.zeros(model.u.numel())
-    for j, n in enumerate(motor_names):
-        u_op[idx_in[n]] = v_op[out_index[j]]
+    u_op = plant_inputs(v_op[out_index], np.zeros)
     y_op = np.array(g_plant(x_op, u_op)).ravel()
 
     # plant Jacobians (smooth at upright)
@@ -229,7 +227,6 @@ def linearize(loop: ClosedLoop, free_parameters=None) -> Linearization:
     c_s = 0.5 * np.hstack([c_half, c_half])
 
     # interconnection: motor voltages -> plant inputs; plant outputs -> currents
-    motor_cols = motor_cols_of(idx_in, motor_names)
     plat_cols = [idx_in["platform_angle_in"], idx_in["platform_velocity_in"]]
     bp_m, bp_plat = bp[:, motor_cols], bp[:, plat_cols]
     dp_m, dp_plat = dp[:, motor_cols], dp[:, plat_cols]
@@ -272,7 +269,8 @@ def linearize(loop: ClosedLoop, free_parameters=None) -> Linearization:
         "motor_voltages_mV": dict(zip(motor_names, map(float, v_op[out_index]), strict=True)),
         "sns_voltages_mV": dict(zip(net.neuron_names, map(float, v_op), strict=True)),
         "residual": res_norm,
-        "kink_convention": "half-cycle describing function (average of CCW-active and CW-active Jacobians)",
+        "kink_convention": "half-cycle describing function: the CCW-active and the CW-active linearized "
+        "networks in parallel, outputs averaged",
     }
     return Linearization(
         closed_loop=closed,
