@@ -7,6 +7,12 @@ Examples
     python -m pipeline optimize --profile quick --out build/opt/quick
     python -m pipeline optimize --profile paper --workers 2 --out build/opt/paper
     python -m pipeline optimize --profile paper --resume --out build/opt/paper     # after an interruption
+    python -m pipeline optimize --profile paper --cluster local --workers 2 --out build/opt/paper
+    python -m pipeline optimize --profile paper --cluster tcp://10.0.0.5:8786 --out build/opt/paper
+
+--cluster evaluates the swarms on Dask (docs/cluster.md): `local` starts a LocalCluster on the loopback
+interface, an address connects to a running scheduler (tcp:// is unauthenticated: use tls:// off a
+trusted network). The results are identical to the local process pool's.
 
 Writes DIR/result.json (best parameters per stage, costs and cost terms, seed, profile, provenance),
 DIR/history.csv (per stage and epoch: best cost, mean cost, swarm spread), DIR/best_params.json (usable
@@ -37,7 +43,14 @@ def register(subparsers) -> None:
     p.add_argument("--stage", choices=("tonic", "synapses", "both"), default="both")
     p.add_argument("--seed", type=int, help="PSO random seed (overrides the profile)")
     p.add_argument("--cost", choices=("study", "coactivation"), help="cost variant (overrides the profile)")
-    p.add_argument("--workers", type=int, help="worker processes (default: all cores)")
+    p.add_argument(
+        "--workers", type=int, help="worker processes, local or of --cluster local (default: all cores)"
+    )
+    p.add_argument(
+        "--cluster",
+        metavar="local|tcp://HOST:PORT",
+        help="evaluate on Dask: a LocalCluster on this machine, or a running scheduler (docs/cluster.md)",
+    )
     p.add_argument("--resume", action="store_true", help="continue from the checkpoints in --out")
     p.add_argument("--fmu", type=Path, default=DEFAULT_FMU, help=f"plant FMU (default {DEFAULT_FMU})")
     p.add_argument("--out", type=Path, required=True, help="output directory")
@@ -50,6 +63,10 @@ def run(args: argparse.Namespace) -> int:
     profile = load_profile(args.profile, seed=args.seed, cost=args.cost)
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    if args.cluster is not None:
+        from .cluster import check_cluster
+
+        check_cluster(args.cluster, args.workers)
     if not args.fmu.is_file():
         raise OSError(f"plant FMU {args.fmu} does not exist; build it with `make fmu`")
     if args.fmu == DEFAULT_FMU and not is_fresh(args.fmu):
@@ -58,7 +75,9 @@ def run(args: argparse.Namespace) -> int:
         )
     stages = tuple(STAGES) if args.stage == "both" else (args.stage,)
     try:
-        result = run_optimization(profile, args.fmu, args.out, stages, args.workers, args.resume)
+        result = run_optimization(
+            profile, args.fmu, args.out, stages, args.workers, args.resume, cluster=args.cluster
+        )
     except FileExistsError as exc:
         raise OSError(f"{exc}; pass --resume to continue that run, or choose another --out") from exc
     summary = {

@@ -1,9 +1,9 @@
 """Evaluate swarms of free-parameter vectors on worker processes, each owning its FMU instances.
 
-A swarm is split into contiguous chunks, one per worker; a worker runs its chunk in lockstep (one FMU
-instance per particle, one batched SNS) and keeps its closed loops between epochs. Runs do not influence
-each other (tested bit for bit), so the costs, and the PSO history, do not depend on the number of
-workers. A particle whose parameters the network refuses, or whose simulation fails, gets cost NaN,
+A swarm is split into contiguous chunks, one per worker (a local process, or a Dask worker process:
+pipeline/optimize/cluster.py); a worker runs its chunk in lockstep (one FMU instance per particle, one
+batched SNS) and keeps its closed loops between epochs. Runs do not influence each other (tested bit for
+bit), so the costs, and the PSO history, do not depend on the number of workers or where they run. A particle whose parameters the network refuses, or whose simulation fails, gets cost NaN,
 which the PSO turns into a penalty and logs with the parameters.
 """
 
@@ -63,32 +63,50 @@ def evaluate_chunk(
 
 
 class SwarmEvaluator:
-    """`evaluate(X) -> costs` for the PSO, on `workers` processes (1: in this process)."""
+    """`evaluate(X) -> costs` for the PSO, on `workers` processes (1: in this process), or on a Dask
+    cluster: `cluster="local"` (a LocalCluster of `workers` processes on the loopback interface) or a
+    scheduler address ("tcp://HOST:PORT", "tls://HOST:PORT"; pipeline.optimize.cluster)."""
 
     def __init__(
-        self, fmu_path: Path, experiment: Experiment, workers: int | None = None, backend: str = "fmu"
+        self,
+        fmu_path: Path,
+        experiment: Experiment,
+        workers: int | None = None,
+        backend: str = "fmu",
+        cluster: str | None = None,
     ):
         if backend not in LOOP_CLASSES:
             raise ValueError(f"unknown backend {backend!r}; expected one of {list(LOOP_CLASSES)}")
         self.backend = backend
         self.fmu_path = str(fmu_path)
         self.experiment = experiment
-        self.workers = workers or os.cpu_count() or 1
-        if self.workers < 1:
-            raise ValueError(f"workers must be >= 1, got {self.workers}")
         self._pool = None
-        if self.workers > 1:
-            self._pool = multiprocessing.get_context("spawn").Pool(self.workers)
+        self._cluster = None
+        if cluster is not None:
+            from .cluster import DaskCluster
+
+            self._cluster = DaskCluster(cluster, fmu_path, workers)
+            self.workers = None
+        else:
+            self.workers = workers or os.cpu_count() or 1
+            if self.workers < 1:
+                raise ValueError(f"workers must be >= 1, got {self.workers}")
+            if self.workers > 1:
+                self._pool = multiprocessing.get_context("spawn").Pool(self.workers)
         self.evaluations = 0
         self.last_scores: list[dict] = []
 
     def __call__(self, X) -> np.ndarray:
         X = np.asarray(X, dtype=float)
-        chunks = [c for c in np.array_split(np.arange(len(X)), self.workers) if len(c)]
-        jobs = [(self.fmu_path, self.experiment, X[c], self.backend) for c in chunks]
-        results = (
-            self._pool.starmap(evaluate_chunk, jobs) if self._pool else [evaluate_chunk(*j) for j in jobs]
-        )
+        n_chunks = self._cluster.slots() if self._cluster else self.workers
+        batches = [X[c] for c in np.array_split(np.arange(len(X)), n_chunks) if len(c)]
+        if self._cluster:
+            results = self._cluster.map(self.experiment, batches, self.backend)
+        else:
+            jobs = [(self.fmu_path, self.experiment, b, self.backend) for b in batches]
+            results = (
+                self._pool.starmap(evaluate_chunk, jobs) if self._pool else [evaluate_chunk(*j) for j in jobs]
+            )
         costs = np.concatenate([r[0] for r in results])
         self.last_scores = [s for r in results for s in r[1]]
         for i, s in enumerate(self.last_scores):
@@ -97,11 +115,20 @@ class SwarmEvaluator:
         self.evaluations += len(X)
         return costs
 
+    def describe(self) -> dict:
+        """Where the evaluations run, for the provenance record."""
+        if self._cluster:
+            return self._cluster.describe()
+        return {"kind": "processes" if self._pool else "in-process", "workers": self.workers}
+
     def close(self) -> None:
         if self._pool is not None:
             self._pool.close()
             self._pool.join()
             self._pool = None
+        if self._cluster is not None:
+            self._cluster.close()
+            self._cluster = None
 
     def __enter__(self) -> SwarmEvaluator:
         return self

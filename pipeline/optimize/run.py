@@ -48,8 +48,12 @@ def run_optimization(
     workers: int | None = None,
     resume: bool = False,
     progress="auto",
+    cluster: str | None = None,
 ) -> dict:
-    """Run the requested stages in order; write the result files; return the result record."""
+    """Run the requested stages in order; write the result files; return the result record.
+
+    `workers` processes evaluate the swarms (default: all cores); with `cluster` ("local" or a scheduler
+    address) Dask workers do (SwarmEvaluator)."""
     started = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
     with ClosedLoop(fmu_path, profile.experiment, 1) as probe:
@@ -71,7 +75,8 @@ def run_optimization(
         done = json.loads(previous.read_text())
         current = np.array([done["best_full"][n] for n in names])
         stage_records["tonic"] = done
-    with SwarmEvaluator(fmu_path, profile.experiment, workers, profile.backend) as evaluator:
+    with SwarmEvaluator(fmu_path, profile.experiment, workers, profile.backend, cluster) as evaluator:
+        evaluation = evaluator.describe()
         seed_score = _score(evaluator, seed)
         for stage in stages:
             files = _stage_files(out, stage)
@@ -119,7 +124,7 @@ def run_optimization(
         "seed_cost": seed_score.get("cost"),
         "seed_terms": seed_score,
         "best_parameters": best,
-        "provenance": record({"fmu": Path(fmu_path)}),
+        "provenance": record({"fmu": Path(fmu_path)}, evaluation=evaluation),
     }
     write_json(out / "result.json", record_)
     write_json(out / "best_params.json", best)

@@ -1,0 +1,185 @@
+"""Swarm evaluation on a Dask cluster (dask.distributed): a local one or an existing scheduler.
+
+The FMU's bytes travel to every worker inside a worker plugin (`ShippedFmu`), which Dask also runs on
+workers that join or restart later. On the worker the plugin writes the file into the worker's local
+directory and checks its SHA-256, and the versions of the packages that decide the numbers, against the
+client's before any task may use it. A task is one batch of particles: `evaluate_on_worker` runs
+`evaluate_chunk` (the one evaluation path) on the worker's copy, and the worker process keeps its closed
+loops between tasks in evaluate.py's cache, exactly as a local pool worker does.
+
+A worker that dies while it runs a batch is replaced by its nanny, and the scheduler runs the batch again
+(`distributed.scheduler.allowed-failures` times at most, 3 by default). Batches are independent bit for
+bit, so a re-run batch gives the same costs and the run the same history.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import re
+import threading
+from pathlib import Path
+
+import numpy as np
+from distributed import Client, LocalCluster, get_worker
+from distributed.diagnostics.plugin import WorkerPlugin
+
+from pipeline.cosim.experiment import Experiment
+from pipeline.provenance import file_sha256, versions
+
+from .evaluate import evaluate_chunk
+
+log = logging.getLogger("pipeline.optimize")
+
+#: `--cluster` values other than "local": a scheduler address, plain TCP or TLS
+ADDRESS = re.compile(r"(tcp|tls)://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9.\-_]+):([0-9]{1,5})")
+#: packages whose version must match between the client and every worker (they decide the numbers)
+MATCHED_PACKAGES = ("python", "numpy", "casadi", "fmpy")
+#: one batch at a time per worker process: the cached closed loops are not shared between threads
+_BATCH_LOCK = threading.Lock()
+
+
+class ClusterError(OSError):
+    """The cluster cannot be used: unreachable, or a worker refused the FMU or has another environment."""
+
+
+def check_cluster(address: str, workers: int | None = None) -> None:
+    """Refuse a `--cluster` value that is neither "local" nor a scheduler address tcp://HOST:PORT or
+    tls://HOST:PORT, and a worker count for a cluster that brings its own workers."""
+    match = ADDRESS.fullmatch(address)
+    if address != "local" and (match is None or not 0 < int(match.group(3)) < 65536):
+        raise ValueError(
+            f"--cluster {address!r}: expected 'local' or a scheduler address tcp://HOST:PORT "
+            "(or tls://HOST:PORT)"
+        )
+    if workers is not None and address != "local":
+        raise ValueError(
+            f"--workers {workers}: the cluster at {address} has its own workers; --workers sets the size "
+            "of the local pool or of --cluster local"
+        )
+    if workers is not None and workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {workers}")
+
+
+def _matched_versions() -> dict[str, str]:
+    found = versions()
+    return {p: found[p] for p in MATCHED_PACKAGES}
+
+
+class ShippedFmu(WorkerPlugin):
+    """The plant FMU's bytes and SHA-256, written to each worker's local directory and checked there."""
+
+    def __init__(self, fmu_path: Path):
+        path = Path(fmu_path)
+        self.data: bytes | None = path.read_bytes()
+        self.sha256 = hashlib.sha256(self.data).hexdigest()
+        self.source = str(path)
+        self.filename = f"{path.stem}-{self.sha256[:16]}.fmu"
+        self.name = f"balance-fmu-{self.sha256[:16]}"
+        self.versions = _matched_versions()
+        self.local_path: str | None = None  # set on the worker, once the copy is verified
+
+    def setup(self, worker) -> None:
+        here = _matched_versions()
+        different = [f"{p} {self.versions[p]} (client) vs {here[p]}" for p in here if here[p] != self.versions[p]]
+        if different:
+            raise ClusterError(
+                f"worker {worker.address} runs other package versions than the client: "
+                f"{', '.join(different)}; results would not be reproducible"
+            )
+        target = Path(worker.local_directory) / self.filename
+        partial = target.with_name(f"{target.name}.{os.getpid()}.tmp")
+        partial.write_bytes(self.data)
+        digest = file_sha256(partial)
+        if digest != self.sha256:
+            partial.unlink()
+            raise ClusterError(
+                f"the FMU {self.source} arrived on worker {worker.address} with SHA-256 {digest}, "
+                f"expected {self.sha256}; refusing to use it"
+            )
+        os.replace(partial, target)
+        self.local_path = str(target)
+        self.data = None  # the worker keeps the file, not a second copy in memory
+
+
+def evaluate_on_worker(
+    plugin_name: str, experiment: Experiment, X: np.ndarray, backend: str
+) -> tuple[np.ndarray, list[dict]]:
+    """One batch on a Dask worker: evaluate_chunk on the worker's verified copy of the FMU."""
+    worker = get_worker()
+    plugin = worker.plugins.get(plugin_name)
+    path = getattr(plugin, "local_path", None)
+    if path is None:
+        raise ClusterError(
+            f"worker {worker.address} has no verified copy of the FMU ({plugin_name}): the plugin's "
+            "setup failed there (see that worker's log) or was never registered"
+        )
+    with _BATCH_LOCK:
+        return evaluate_chunk(path, experiment, X, backend)
+
+
+class DaskCluster:
+    """A client of a Dask cluster, started here (`"local"`) or at a scheduler address, with the FMU on
+    every worker. `workers` sets the size of a local cluster; an existing cluster brings its own."""
+
+    def __init__(self, address: str, fmu_path: Path, workers: int | None = None):
+        check_cluster(address, workers)
+        self._local = None
+        if address == "local":
+            n = workers or os.cpu_count() or 1
+            # loopback only; one single-threaded process per worker; no dashboard (nothing else listens)
+            self._local = LocalCluster(
+                n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+            )
+            address = self._local.scheduler_address
+        self.address = address
+        try:
+            self.client = Client(address)
+        except OSError as exc:
+            self._close_local()
+            raise ClusterError(f"cannot reach the Dask scheduler at {address}: {exc}") from exc
+        try:
+            self.fmu = ShippedFmu(fmu_path)
+            self.client.register_plugin(self.fmu)
+        except BaseException:
+            self.close()
+            raise
+
+    def slots(self) -> int:
+        """Worker processes connected now (each runs one batch at a time); waits for the first one."""
+        n = len(self.client.nthreads())
+        if n == 0:
+            log.warning("no Dask worker is connected to %s yet; waiting for one", self.address)
+            self.client.wait_for_workers(1)
+            n = len(self.client.nthreads())
+        return n
+
+    def map(self, experiment: Experiment, batches: list[np.ndarray], backend: str) -> list:
+        """evaluate_chunk's results for each batch, in order; a batch lost with its worker is re-run."""
+        futures = [
+            self.client.submit(evaluate_on_worker, self.fmu.name, experiment, X, backend, pure=False)
+            for X in batches
+        ]
+        return self.client.gather(futures)
+
+    def describe(self) -> dict:
+        return {
+            "kind": "dask",
+            "scheduler": self.address,
+            "local": self._local is not None,
+            "workers": len(self.client.nthreads()),
+            "fmu_sha256": self.fmu.sha256,
+        }
+
+    def _close_local(self) -> None:
+        if self._local is not None:
+            self._local.close()
+            self._local = None
+
+    def close(self) -> None:
+        client = getattr(self, "client", None)
+        if client is not None:
+            client.close()
+            self.client = None
+        self._close_local()

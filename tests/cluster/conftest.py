@@ -1,0 +1,64 @@
+"""Fixtures of the cluster tests: small LocalClusters that are always closed, and a check that no
+process a test started outlives it."""
+
+from __future__ import annotations
+
+import contextlib
+import time
+
+import psutil
+import pytest
+from distributed import Client, LocalCluster
+
+from tests.optimize.test_optimize import tiny_profile  # noqa: F401  (the optimizer tests' tiny profile)
+
+
+def _children() -> dict[int, str]:
+    found = {}
+    for p in psutil.Process().children(recursive=True):
+        with contextlib.suppress(psutil.Error):
+            found[p.pid] = " ".join(p.cmdline())
+    return found
+
+
+@pytest.fixture(autouse=True)
+def no_leaked_processes():
+    """Fail a test that leaves worker, nanny or scheduler processes behind (and end them)."""
+    before = set(_children())
+    yield
+    deadline = time.monotonic() + 15
+    while True:
+        # the spawn pool's resource tracker lives as long as this process, by design
+        left = {
+            pid: cmd
+            for pid, cmd in _children().items()
+            if pid not in before and "resource_tracker" not in cmd
+        }
+        if not left or time.monotonic() > deadline:
+            break
+        time.sleep(0.2)
+    for pid in left:
+        with contextlib.suppress(psutil.Error):
+            psutil.Process(pid).kill()
+    assert not left, f"processes left running after the test: {left}"
+
+
+@pytest.fixture()
+def local_cluster():
+    """`start(n_workers)` -> (LocalCluster, Client) of single-threaded worker processes on the loopback
+    interface; everything started is closed when the test ends, passed or failed."""
+    with contextlib.ExitStack() as stack:
+
+        def start(n_workers: int):
+            cluster = stack.enter_context(
+                LocalCluster(
+                    n_workers=n_workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    host="127.0.0.1",
+                    dashboard_address=None,
+                )
+            )
+            return cluster, stack.enter_context(Client(cluster))
+
+        yield start

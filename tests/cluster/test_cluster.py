@@ -1,0 +1,180 @@
+"""PSO evaluations on Dask: the same results as the local pool, a lost worker's batch re-run, the FMU
+checked on the worker, a local cluster on the loopback interface only, bad cluster values refused."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import dask
+import numpy as np
+import psutil
+import pytest
+
+from pipeline.cli import main
+from pipeline.cosim.experiment import load_experiment
+from pipeline.optimize.cluster import ClusterError, ShippedFmu, check_cluster, evaluate_on_worker
+from pipeline.optimize.evaluate import SwarmEvaluator, evaluate_chunk
+from pipeline.optimize.profile import load_profile
+from pipeline.optimize.run import run_optimization
+from pipeline.provenance import file_sha256
+
+from .plugins import ExitDuringBatch
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _swarm(fmu: Path, n: int) -> np.ndarray:
+    """n free-parameter vectors within 10 % of the FSA design (its first one is the design itself)."""
+    from pipeline.cosim.master import ClosedLoop
+
+    with ClosedLoop(fmu, load_experiment("fsa_quick"), 1) as probe:
+        seed = probe.network.spec.free_parameter_defaults()
+    X = seed * (1 + 0.1 * np.random.default_rng(5).uniform(-1, 1, (n, seed.size)))
+    X[0] = seed
+    return X
+
+
+def _same_run(a: Path, b: Path) -> None:
+    """Two optimizer output directories hold the same run: every file equal, result.json up to its
+    wall time and provenance."""
+    names = sorted(p.name for p in a.iterdir())
+    assert names == sorted(p.name for p in b.iterdir())
+    for name in names:
+        if name == "result.json":
+            ra, rb = (json.loads((d / name).read_text()) for d in (a, b))
+            for r in (ra, rb):
+                del r["wall_time_s"], r["provenance"]
+            assert ra == rb
+        else:
+            assert (a / name).read_bytes() == (b / name).read_bytes(), name
+
+
+@pytest.mark.slow
+def test_quick_profile_on_a_two_worker_local_cluster_equals_the_local_pool(plant_fmu, tmp_path):
+    run_optimization(load_profile("quick"), plant_fmu, tmp_path / "pool", workers=2, progress=None)
+    out = tmp_path / "dask"
+    command = [sys.executable, "-m", "pipeline", "optimize", "--profile", "quick", "--cluster", "local"]
+    command += ["--workers", "2", "--fmu", str(plant_fmu), "--out", str(out)]
+    done = subprocess.run(command, cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    _same_run(tmp_path / "pool", out)
+    evaluation = json.loads((out / "result.json").read_text())["provenance"]["evaluation"]
+    assert evaluation["kind"] == "dask" and evaluation["local"] and evaluation["workers"] == 2
+    assert evaluation["scheduler"].startswith("tcp://127.0.0.1:")
+    assert evaluation["fmu_sha256"] == file_sha256(plant_fmu)
+
+
+@pytest.mark.slow
+def test_a_worker_lost_mid_batch_is_replaced_and_the_run_ends_with_the_same_result(
+    plant_fmu, tiny_profile, tmp_path, local_cluster
+):
+    profile = load_profile(tiny_profile)
+    run_optimization(profile, plant_fmu, tmp_path / "ref", stages=("tonic",), workers=1, progress=None)
+    cluster, client = local_cluster(2)
+    before = client.run(os.getpid)
+    marker = tmp_path / "killed"
+    client.register_plugin(ExitDuringBatch(marker, nth=2))
+    run_optimization(
+        profile, plant_fmu, tmp_path / "dask", stages=("tonic",), progress=None, cluster=cluster.scheduler_address
+    )
+    killed, key = marker.read_text().split()
+    assert killed in before and "evaluate_on_worker" in key
+    assert not psutil.pid_exists(before[killed])  # that worker process really died mid-batch
+    client.wait_for_workers(2, timeout=60)  # and its nanny started a new one
+    assert killed not in client.run(os.getpid)
+    _same_run(tmp_path / "ref", tmp_path / "dask")
+
+
+def test_a_local_cluster_listens_on_the_loopback_interface_only_and_gives_the_in_process_costs(plant_fmu):
+    experiment = load_profile("quick").experiment
+    X = _swarm(plant_fmu, 3)
+    expected_costs, expected_scores = evaluate_chunk(str(plant_fmu), experiment, X, "compiled")
+    with SwarmEvaluator(plant_fmu, experiment, workers=1, backend="compiled", cluster="local") as evaluator:
+        processes = [psutil.Process(), *psutil.Process().children(recursive=True)]
+        listening = {
+            (c.laddr.ip, c.laddr.port)
+            for p in processes
+            for c in p.net_connections(kind="inet")
+            if c.status == psutil.CONN_LISTEN
+        }
+        assert len(listening) >= 3  # scheduler, worker, nanny
+        assert {ip for ip, _ in listening} == {"127.0.0.1"}, listening
+        costs = evaluator(X)
+        assert evaluator.describe()["workers"] == 1
+    assert costs.tobytes() == expected_costs.tobytes()
+    assert evaluator.last_scores == expected_scores
+
+
+def test_the_fmu_is_written_to_each_worker_and_checked_there(plant_fmu, local_cluster):
+    _, client = local_cluster(2)
+    shipped = ShippedFmu(plant_fmu)
+    client.register_plugin(shipped)
+
+    def copy(dask_worker, name=shipped.name):
+        path = Path(dask_worker.plugins[name].local_path)
+        return str(path.parent) == dask_worker.local_directory, file_sha256(path)
+
+    assert set(client.run(copy).values()) == {(True, file_sha256(plant_fmu))}
+
+
+def test_an_fmu_whose_hash_differs_on_the_worker_is_refused(plant_fmu, local_cluster):
+    _, client = local_cluster(1)
+    (worker,) = client.nthreads()
+    shipped = ShippedFmu(plant_fmu)
+    shipped.data = shipped.data[:-1] + bytes([shipped.data[-1] ^ 0xFF])  # one byte altered on the way
+    message = f"arrived on worker {worker} with SHA-256 [0-9a-f]{{64}}, expected {shipped.sha256}"
+    with pytest.raises(ClusterError, match=message):
+        client.register_plugin(shipped)
+    # a batch sent to that worker anyway is refused instead of run on an unverified file
+    experiment = load_experiment("fsa_quick")
+    future = client.submit(evaluate_on_worker, shipped.name, experiment, _swarm(plant_fmu, 1), "compiled", pure=False)
+    with pytest.raises(ClusterError, match=f"worker {re.escape(worker)} has no verified copy of the FMU"):
+        future.result()
+
+
+def test_a_worker_with_other_package_versions_is_refused(plant_fmu, local_cluster):
+    _, client = local_cluster(1)
+    shipped = ShippedFmu(plant_fmu)
+    shipped.versions = shipped.versions | {"numpy": "1.0.0"}
+    with pytest.raises(ClusterError, match=rf"numpy 1\.0\.0 \(client\) vs {re.escape(np.__version__)}"):
+        client.register_plugin(shipped)
+
+
+def test_an_unreachable_scheduler_is_named(plant_fmu, tiny_profile, tmp_path, capsys):
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        address = f"tcp://127.0.0.1:{s.getsockname()[1]}"
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
+        status = main(
+            ["optimize", "--profile", str(tiny_profile), "--fmu", str(plant_fmu), "--out", str(tmp_path)]
+            + ["--cluster", address]
+        )
+    assert status == 2
+    assert f"error: cannot reach the Dask scheduler at {address}" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("value", "workers", "message"),
+    [
+        ("localhost:8786", None, "--cluster 'localhost:8786': expected 'local' or a scheduler address"),
+        ("http://host:8786", None, "--cluster 'http://host:8786'"),
+        ("tcp://host", None, "--cluster 'tcp://host'"),
+        ("tcp://host:70000", None, "--cluster 'tcp://host:70000'"),
+        ("tcp://host:8786", 4, "--workers 4: the cluster at tcp://host:8786 has its own workers"),
+        ("local", 0, "--workers must be >= 1, got 0"),
+    ],
+)
+def test_bad_cluster_values_are_refused(value, workers, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        check_cluster(value, workers)
+
+
+@pytest.mark.parametrize("value", ["local", "tcp://10.0.0.5:8786", "tls://node-1.example.org:8786", "tcp://[::1]:1"])
+def test_cluster_values_that_are_accepted(value):
+    check_cluster(value)
