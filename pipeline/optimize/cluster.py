@@ -82,7 +82,7 @@ class ShippedFmu(WorkerPlugin):
 
     def setup(self, worker) -> None:
         here = _matched_versions()
-        different = [f"{p} {self.versions[p]} (client) vs {here[p]}" for p in here if here[p] != self.versions[p]]
+        different = [f"{p} {v} (client) vs {here[p]}" for p, v in self.versions.items() if here[p] != v]
         if different:
             raise ClusterError(
                 f"worker {worker.address} runs other package versions than the client: "

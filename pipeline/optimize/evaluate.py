@@ -3,8 +3,9 @@
 A swarm is split into contiguous chunks, one per worker (a local process, or a Dask worker process:
 pipeline/optimize/cluster.py); a worker runs its chunk in lockstep (one FMU instance per particle, one
 batched SNS) and keeps its closed loops between epochs. Runs do not influence each other (tested bit for
-bit), so the costs, and the PSO history, do not depend on the number of workers or where they run. A particle whose parameters the network refuses, or whose simulation fails, gets cost NaN,
-which the PSO turns into a penalty and logs with the parameters.
+bit), so the costs, and the PSO history, do not depend on the number of workers or where they run. A
+particle whose parameters the network refuses, or whose simulation fails, gets cost NaN, which the PSO
+turns into a penalty and logs with the parameters.
 """
 
 from __future__ import annotations

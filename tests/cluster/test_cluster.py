@@ -80,9 +80,8 @@ def test_a_worker_lost_mid_batch_is_replaced_and_the_run_ends_with_the_same_resu
     before = client.run(os.getpid)
     marker = tmp_path / "killed"
     client.register_plugin(ExitDuringBatch(marker, nth=2))
-    run_optimization(
-        profile, plant_fmu, tmp_path / "dask", stages=("tonic",), progress=None, cluster=cluster.scheduler_address
-    )
+    address = cluster.scheduler_address
+    run_optimization(profile, plant_fmu, tmp_path / "dask", stages=("tonic",), progress=None, cluster=address)
     killed, key = marker.read_text().split()
     assert killed in before and "evaluate_on_worker" in key
     assert not psutil.pid_exists(before[killed])  # that worker process really died mid-batch
@@ -132,8 +131,8 @@ def test_an_fmu_whose_hash_differs_on_the_worker_is_refused(plant_fmu, local_clu
     with pytest.raises(ClusterError, match=message):
         client.register_plugin(shipped)
     # a batch sent to that worker anyway is refused instead of run on an unverified file
-    experiment = load_experiment("fsa_quick")
-    future = client.submit(evaluate_on_worker, shipped.name, experiment, _swarm(plant_fmu, 1), "compiled", pure=False)
+    experiment, X = load_experiment("fsa_quick"), _swarm(plant_fmu, 1)
+    future = client.submit(evaluate_on_worker, shipped.name, experiment, X, "compiled", pure=False)
     with pytest.raises(ClusterError, match=f"worker {re.escape(worker)} has no verified copy of the FMU"):
         future.result()
 
@@ -175,6 +174,8 @@ def test_bad_cluster_values_are_refused(value, workers, message):
         check_cluster(value, workers)
 
 
-@pytest.mark.parametrize("value", ["local", "tcp://10.0.0.5:8786", "tls://node-1.example.org:8786", "tcp://[::1]:1"])
+@pytest.mark.parametrize(
+    "value", ["local", "tcp://10.0.0.5:8786", "tls://node-1.example.org:8786", "tcp://[::1]:1"]
+)
 def test_cluster_values_that_are_accepted(value):
     check_cluster(value)
