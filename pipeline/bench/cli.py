@@ -7,6 +7,9 @@ with the machine's load):
 - fmu: the product's Python master (preallocated ctypes buffers, batched SNS), P = 1 and 20;
 - compiled: the master's loop in C over the same FMU instances (pipeline.cosim.compiled), P = 1..80;
 - workers: a swarm evaluated on 1 and 2 worker processes;
+- Dask: the per-epoch overhead of a local Dask cluster (pipeline.optimize.cluster) against the local
+  pool with as many worker processes, on the paper's swarm with 1 s and 60 s trials (median of 9
+  alternating epochs);
 - the paper-scale PSO: projected from timed epochs and, with --full, measured once end to end;
 - peak memory (resident set of this process and its children).
 
@@ -111,23 +114,54 @@ def loop_seconds(loop_class, fmu_path: Path, n_sets: int, duration_s: float, **s
         return (time.perf_counter() - start) / duration_s
 
 
+def _swarm(fmu_path: Path, x, n_particles: int) -> np.ndarray:
+    from pipeline.cosim.master import ClosedLoop
+
+    with ClosedLoop(fmu_path, x, 1) as probe:
+        seed = probe.network.spec.free_parameter_defaults()
+    return seed * (1 + 0.1 * np.random.default_rng(0).uniform(-1, 1, (n_particles, seed.size)))
+
+
+def _epoch_seconds(evaluator, X) -> float:
+    start = time.perf_counter()
+    evaluator(X)
+    return time.perf_counter() - start
+
+
 def swarm_seconds(
     fmu_path: Path, workers: int, n_particles: int, duration_s: float, backend: str, **steps
 ) -> float:
     from pipeline.optimize.evaluate import SwarmEvaluator
 
     x = _experiment(duration_s, **steps)
+    X = _swarm(fmu_path, x, n_particles)
     with SwarmEvaluator(fmu_path, x, workers, backend) as evaluator:
-        from pipeline.cosim.master import ClosedLoop
-
-        with ClosedLoop(fmu_path, x, 1) as probe:
-            seed = probe.network.spec.free_parameter_defaults()
-        rng = np.random.default_rng(0)
-        X = seed * (1 + 0.1 * rng.uniform(-1, 1, (n_particles, seed.size)))
         evaluator(X)  # warm-up (worker start-up, compilation)
-        start = time.perf_counter()
-        evaluator(X)
-        return time.perf_counter() - start
+        return _epoch_seconds(evaluator, X)
+
+
+def dask_overhead(fmu_path: Path, workers: int, n_particles: int, duration_s: float, repeats: int, **steps):
+    """Per-epoch wall time of the same swarm on the local pool and on a local Dask cluster of as many
+    worker processes, epochs alternating between the two (so that the machine's load hits both alike)."""
+    from pipeline.optimize.evaluate import SwarmEvaluator
+
+    x = _experiment(duration_s, **steps)
+    X = _swarm(fmu_path, x, n_particles)
+    with (
+        SwarmEvaluator(fmu_path, x, workers, "compiled") as pool,
+        SwarmEvaluator(fmu_path, x, workers, "compiled", cluster="local") as dask,
+    ):
+        pool(X), dask(X)  # warm-up (worker start-up, compilation)
+        pairs = [(_epoch_seconds(pool, X), _epoch_seconds(dask, X)) for _ in range(repeats)]
+    pool_s, dask_s = np.median(pairs, axis=0)
+    overhead = float(np.median([d - p for p, d in pairs]))
+    return {
+        "trial_s": duration_s,
+        "pool_epoch_s": float(pool_s),
+        "dask_epoch_s": float(dask_s),
+        "overhead_per_epoch_s": overhead,
+        "overhead_percent": 100.0 * overhead / float(pool_s),
+    }
 
 
 def peak_memory_mib() -> dict[str, float]:
@@ -195,6 +229,12 @@ def run(args: argparse.Namespace) -> int:
         "speedup": one / two,
     }
     profile = load_profile("paper")
+    results["dask_overhead"] = {
+        "workers": 2,
+        "particles": profile.pso.n_particles,
+        "repeats": 9,
+        "epochs": [dask_overhead(fmu, 2, profile.pso.n_particles, t, 9, **search) for t in (1.0, trial)],
+    }
     epoch = swarm_seconds(fmu, 2, profile.pso.n_particles, trial, profile.backend, **search)
     epochs = 2 * (profile.pso.n_epochs + 1)
     results["paper_pso_projection"] = {
@@ -235,6 +275,13 @@ def run(args: argparse.Namespace) -> int:
         f"swarm of 40 (5 s trials): 1 worker {w['one_worker_s']:.2f} s, "
         f"2 workers {w['two_workers_s']:.2f} s, speed-up {w['speedup']:.2f}"
     )
+    d = results["dask_overhead"]
+    for row in d["epochs"]:
+        print(
+            f"Dask (local cluster, {d['workers']} workers) vs local pool, {d['particles']} particles x "
+            f"{row['trial_s']:g} s: {row['dask_epoch_s']:.3f} s vs {row['pool_epoch_s']:.3f} s per epoch, "
+            f"overhead {1000 * row['overhead_per_epoch_s']:.0f} ms ({row['overhead_percent']:.1f} %)"
+        )
     p = results["paper_pso_projection"]
     print(
         f"paper PSO: {p['epoch_s']:.2f} s per epoch x {p['epochs']} epochs = "

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 from distributed import Client, LocalCluster, get_worker
 from distributed.diagnostics.plugin import WorkerPlugin
+from distributed.scheduler import KilledWorker
 
 from pipeline.cosim.experiment import Experiment
 from pipeline.provenance import file_sha256, versions
@@ -161,7 +162,10 @@ class DaskCluster:
             self.client.submit(evaluate_on_worker, self.fmu.name, experiment, X, backend, pure=False)
             for X in batches
         ]
-        return self.client.gather(futures)
+        try:
+            return self.client.gather(futures)
+        except KilledWorker as exc:
+            raise ClusterError(f"{exc}; the run can continue from its last checkpoint with --resume") from exc
 
     def describe(self) -> dict:
         return {
