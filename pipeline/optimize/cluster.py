@@ -136,10 +136,18 @@ class DaskCluster:
             address = self._local.scheduler_address
         self.address = address
         try:
-            self.client = Client(address)
+            self.client = Client(address)  # TLS credentials come from Dask's configuration
         except OSError as exc:
             self._close_local()
             raise ClusterError(f"cannot reach the Dask scheduler at {address}: {exc}") from exc
+        except TypeError as exc:  # what Dask raises for a tls:// address without credentials
+            if not address.startswith("tls://"):
+                raise
+            raise ClusterError(
+                f"{address} needs TLS credentials: set distributed.comm.tls.ca-file, .client.cert and "
+                ".client.key in Dask's configuration, e.g. DASK_DISTRIBUTED__COMM__TLS__CA_FILE "
+                f"(docs/cluster.md); Dask says: {exc}"
+            ) from exc
         try:
             self.fmu = ShippedFmu(fmu_path)
             self.client.register_plugin(self.fmu)

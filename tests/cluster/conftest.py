@@ -4,6 +4,8 @@ process a test started outlives it."""
 from __future__ import annotations
 
 import contextlib
+import shutil
+import subprocess
 import time
 
 import psutil
@@ -45,11 +47,11 @@ def no_leaked_processes():
 
 @pytest.fixture()
 def local_cluster():
-    """`start(n_workers)` -> (LocalCluster, Client) of single-threaded worker processes on the loopback
-    interface; everything started is closed when the test ends, passed or failed."""
+    """`start(n_workers, **options)` -> (LocalCluster, Client) of single-threaded worker processes on the
+    loopback interface; everything started is closed when the test ends, passed or failed."""
     with contextlib.ExitStack() as stack:
 
-        def start(n_workers: int):
+        def start(n_workers: int, **options):
             cluster = stack.enter_context(
                 LocalCluster(
                     n_workers=n_workers,
@@ -57,8 +59,22 @@ def local_cluster():
                     processes=True,
                     host="127.0.0.1",
                     dashboard_address=None,
+                    **options,
                 )
             )
             return cluster, stack.enter_context(Client(cluster))
 
         yield start
+
+
+@pytest.fixture()
+def tls_certificate(tmp_path) -> tuple[str, str]:
+    """(certificate, key) of a self-signed certificate, made with openssl for this test."""
+    openssl = shutil.which("openssl")
+    if openssl is None:
+        pytest.skip("openssl is not installed: no test certificate for the TLS test")
+    cert, key = str(tmp_path / "cert.pem"), str(tmp_path / "key.pem")
+    command = [openssl, "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "1"]
+    command += ["-subj", "/CN=balance-fmu test", "-keyout", key, "-out", cert]
+    subprocess.run(command, check=True, capture_output=True)
+    return cert, key

@@ -15,10 +15,11 @@ import dask
 import numpy as np
 import psutil
 import pytest
+from distributed.security import Security
 
 from pipeline.cli import main
 from pipeline.cosim.experiment import load_experiment
-from pipeline.optimize.cluster import ClusterError, ShippedFmu, check_cluster, evaluate_on_worker
+from pipeline.optimize.cluster import ClusterError, DaskCluster, ShippedFmu, check_cluster, evaluate_on_worker
 from pipeline.optimize.evaluate import SwarmEvaluator, evaluate_chunk
 from pipeline.optimize.profile import load_profile
 from pipeline.optimize.run import run_optimization
@@ -88,6 +89,48 @@ def test_a_worker_lost_mid_batch_is_replaced_and_the_run_ends_with_the_same_resu
     client.wait_for_workers(2, timeout=60)  # and its nanny started a new one
     assert killed not in client.run(os.getpid)
     _same_run(tmp_path / "ref", tmp_path / "dask")
+
+
+@pytest.mark.slow
+def test_an_optimization_over_tls_with_the_credentials_in_the_environment(
+    plant_fmu, tiny_profile, tmp_path, local_cluster, tls_certificate
+):
+    cert, key = tls_certificate
+    endpoints = {
+        f"tls_{who}_{part}": path
+        for who in ("scheduler", "worker", "client")
+        for part, path in (("cert", cert), ("key", key))
+    }
+    security = Security(tls_ca_file=cert, require_encryption=True, **endpoints)
+    cluster, _ = local_cluster(1, security=security, protocol="tls://")
+    address = cluster.scheduler_address
+    assert address.startswith("tls://127.0.0.1:")
+    with pytest.raises(ClusterError, match=f"{re.escape(address)} needs TLS credentials"):
+        DaskCluster(address, plant_fmu)
+    run_optimization(
+        load_profile(tiny_profile), plant_fmu, tmp_path / "ref", stages=("tonic",), workers=1, progress=None
+    )
+    # the recipe of docs/cluster.md: the client's certificate through Dask's environment variables
+    env = os.environ | {
+        "DASK_DISTRIBUTED__COMM__TLS__CA_FILE": cert,
+        "DASK_DISTRIBUTED__COMM__TLS__CLIENT__CERT": cert,
+        "DASK_DISTRIBUTED__COMM__TLS__CLIENT__KEY": key,
+    }
+    out = tmp_path / "tls"
+    command = [
+        sys.executable,
+        "-m",
+        "pipeline",
+        "optimize",
+        "--profile",
+        str(tiny_profile),
+        "--stage",
+        "tonic",
+    ]
+    command += ["--cluster", address, "--fmu", str(plant_fmu), "--out", str(out)]
+    done = subprocess.run(command, cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    _same_run(tmp_path / "ref", out)
 
 
 def test_a_local_cluster_listens_on_the_loopback_interface_only_and_gives_the_in_process_costs(plant_fmu):
