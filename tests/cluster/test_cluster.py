@@ -41,6 +41,13 @@ def _swarm(fmu: Path, n: int) -> np.ndarray:
     return X
 
 
+def _optimize(fmu: Path, out: Path, *options: str, env=None) -> None:
+    """`python -m pipeline optimize OPTIONS --fmu FMU --out OUT` in a new process; it must succeed."""
+    command = [sys.executable, "-m", "pipeline", "optimize", *options, "--fmu", str(fmu), "--out", str(out)]
+    done = subprocess.run(command, cwd=REPO, env=env, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+
+
 def _same_run(a: Path, b: Path) -> None:
     """Two optimizer output directories hold the same run: every file equal, result.json up to its
     wall time and provenance."""
@@ -60,10 +67,7 @@ def _same_run(a: Path, b: Path) -> None:
 def test_quick_profile_on_a_two_worker_local_cluster_equals_the_local_pool(plant_fmu, tmp_path):
     run_optimization(load_profile("quick"), plant_fmu, tmp_path / "pool", workers=2, progress=None)
     out = tmp_path / "dask"
-    command = [sys.executable, "-m", "pipeline", "optimize", "--profile", "quick", "--cluster", "local"]
-    command += ["--workers", "2", "--fmu", str(plant_fmu), "--out", str(out)]
-    done = subprocess.run(command, cwd=REPO, capture_output=True, text=True, timeout=600)
-    assert done.returncode == 0, done.stderr
+    _optimize(plant_fmu, out, "--profile", "quick", "--cluster", "local", "--workers", "2")
     _same_run(tmp_path / "pool", out)
     evaluation = json.loads((out / "result.json").read_text())["provenance"]["evaluation"]
     assert evaluation["kind"] == "dask" and evaluation["local"] and evaluation["workers"] == 2
@@ -117,19 +121,9 @@ def test_an_optimization_over_tls_with_the_credentials_in_the_environment(
         "DASK_DISTRIBUTED__COMM__TLS__CLIENT__KEY": key,
     }
     out = tmp_path / "tls"
-    command = [
-        sys.executable,
-        "-m",
-        "pipeline",
-        "optimize",
-        "--profile",
-        str(tiny_profile),
-        "--stage",
-        "tonic",
-    ]
-    command += ["--cluster", address, "--fmu", str(plant_fmu), "--out", str(out)]
-    done = subprocess.run(command, cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
-    assert done.returncode == 0, done.stderr
+    _optimize(
+        plant_fmu, out, "--profile", str(tiny_profile), "--stage", "tonic", "--cluster", address, env=env
+    )
     _same_run(tmp_path / "ref", out)
 
 
