@@ -69,7 +69,13 @@ def _matched_versions() -> dict[str, str]:
 
 
 class ShippedFmu(WorkerPlugin):
-    """The plant FMU's bytes and SHA-256, written to each worker's local directory and checked there."""
+    """The plant FMU's bytes and SHA-256, written to each worker's local directory and checked there.
+
+    The name stands for the FMU's content and the client's package versions. Registering the same name
+    again (another run with the same FMU on the same cluster) leaves the workers' verified copies alone,
+    so that batches of a run in progress never meet a copy being rewritten."""
+
+    idempotent = True
 
     def __init__(self, fmu_path: Path):
         path = Path(fmu_path)
@@ -77,8 +83,9 @@ class ShippedFmu(WorkerPlugin):
         self.sha256 = hashlib.sha256(self.data).hexdigest()
         self.source = str(path)
         self.filename = f"{path.stem}-{self.sha256[:16]}.fmu"
-        self.name = f"balance-fmu-{self.sha256[:16]}"
         self.versions = _matched_versions()
+        identity = hashlib.sha256(f"{self.sha256} {sorted(self.versions.items())}".encode()).hexdigest()
+        self.name = f"balance-fmu-{identity[:16]}"
         self.local_path: str | None = None  # set on the worker, once the copy is verified
 
     def setup(self, worker) -> None:

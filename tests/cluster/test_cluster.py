@@ -153,10 +153,15 @@ def test_the_fmu_is_written_to_each_worker_and_checked_there(plant_fmu, local_cl
     client.register_plugin(shipped)
 
     def copy(dask_worker, name=shipped.name):
-        path = Path(dask_worker.plugins[name].local_path)
-        return str(path.parent) == dask_worker.local_directory, file_sha256(path)
+        plugin = dask_worker.plugins[name]
+        path = Path(plugin.local_path)
+        return id(plugin), str(path.parent) == dask_worker.local_directory, file_sha256(path)
 
-    assert set(client.run(copy).values()) == {(True, file_sha256(plant_fmu))}
+    first = client.run(copy)
+    assert {c[1:] for c in first.values()} == {(True, file_sha256(plant_fmu))}
+    # another run registering the same FMU leaves the verified copies (and the batches using them) alone
+    client.register_plugin(ShippedFmu(plant_fmu))
+    assert client.run(copy) == first
 
 
 def test_an_fmu_whose_hash_differs_on_the_worker_is_refused(plant_fmu, local_cluster):
