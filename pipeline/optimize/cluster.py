@@ -7,9 +7,11 @@ client's before any task may use it. A task is one batch of particles: `evaluate
 `evaluate_chunk` (the one evaluation path) on the worker's copy, and the worker process keeps its closed
 loops between tasks in evaluate.py's cache, exactly as a local pool worker does.
 
-A worker that dies while it runs a batch is replaced by its nanny, and the scheduler runs the batch again
-(`distributed.scheduler.allowed-failures` times at most, 3 by default). Batches are independent bit for
-bit, so a re-run batch gives the same costs and the run the same history.
+When a worker dies while it runs a batch, the scheduler runs the batch again on another worker (or on the
+replacement the dead one's nanny starts); a batch that has killed more than
+`distributed.scheduler.allowed-failures` workers (3 by default) stops the run, which can be resumed from
+its checkpoint. Batches are independent bit for bit, so a re-run batch gives the same costs and the run
+the same history.
 """
 
 from __future__ import annotations
