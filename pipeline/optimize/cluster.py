@@ -17,6 +17,7 @@ the same history.
 from __future__ import annotations
 
 import hashlib
+import importlib
 import logging
 import os
 import re
@@ -39,6 +40,9 @@ log = logging.getLogger("pipeline.optimize")
 ADDRESS = re.compile(r"(tcp|tls)://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9.\-_]+):([0-9]{1,5})")
 #: packages whose version must match between the client and every worker (they decide the numbers)
 MATCHED_PACKAGES = ("python", "numpy", "casadi", "fmpy")
+#: the code that computes a cost, whose sources must match too
+SOURCE_PACKAGES = ("pipeline", "fmu")
+SOURCE_SUFFIXES = (".py", ".c", ".h", ".toml")
 #: one batch at a time per worker process: the cached closed loops are not shared between threads
 _BATCH_LOCK = threading.Lock()
 
@@ -65,15 +69,22 @@ def check_cluster(address: str, workers: int | None = None) -> None:
         raise ValueError(f"--workers must be >= 1, got {workers}")
 
 
-def _matched_versions() -> dict[str, str]:
+def environment() -> dict[str, str]:
+    """What decides the numbers besides the inputs: the versions of MATCHED_PACKAGES and a digest of this
+    project's sources (SOURCE_PACKAGES), as this process has them."""
     found = versions()
-    return {p: found[p] for p in MATCHED_PACKAGES}
+    digest = hashlib.sha256()
+    for name in SOURCE_PACKAGES:
+        root = Path(importlib.import_module(name).__file__).parent
+        for path in sorted(p for p in root.rglob("*") if p.suffix in SOURCE_SUFFIXES):
+            digest.update(f"{name}/{path.relative_to(root).as_posix()}\0".encode() + path.read_bytes())
+    return {p: found[p] for p in MATCHED_PACKAGES} | {"sources": digest.hexdigest()[:16]}
 
 
 class ShippedFmu(WorkerPlugin):
     """The plant FMU's bytes and SHA-256, written to each worker's local directory and checked there.
 
-    The name stands for the FMU's content and the client's package versions. Registering the same name
+    The name stands for the FMU's content and the client's environment. Registering the same name
     again (another run with the same FMU on the same cluster) leaves the workers' verified copies alone,
     so that batches of a run in progress never meet a copy being rewritten."""
 
@@ -85,18 +96,18 @@ class ShippedFmu(WorkerPlugin):
         self.sha256 = hashlib.sha256(self.data).hexdigest()
         self.source = str(path)
         self.filename = f"{path.stem}-{self.sha256[:16]}.fmu"
-        self.versions = _matched_versions()
-        identity = hashlib.sha256(f"{self.sha256} {sorted(self.versions.items())}".encode()).hexdigest()
+        self.environment = environment()
+        identity = hashlib.sha256(f"{self.sha256} {sorted(self.environment.items())}".encode()).hexdigest()
         self.name = f"balance-fmu-{identity[:16]}"
         self.local_path: str | None = None  # set on the worker, once the copy is verified
 
     def setup(self, worker) -> None:
-        here = _matched_versions()
-        different = [f"{p} {v} (client) vs {here[p]}" for p, v in self.versions.items() if here[p] != v]
+        here = environment()
+        different = [f"{k} {v} (client) vs {here[k]}" for k, v in self.environment.items() if here[k] != v]
         if different:
             raise ClusterError(
-                f"worker {worker.address} runs other package versions than the client: "
-                f"{', '.join(different)}; results would not be reproducible"
+                f"worker {worker.address} runs another environment than the client: {', '.join(different)}; "
+                "its results would differ (install the same commit and package versions there)"
             )
         target = Path(worker.local_directory) / self.filename
         partial = target.with_name(f"{target.name}.{os.getpid()}.tmp")
@@ -158,11 +169,22 @@ class DaskCluster:
                 f"(docs/cluster.md); Dask says: {exc}"
             ) from exc
         try:
+            self._check_scheduler()
             self.fmu = ShippedFmu(fmu_path)
             self.client.register_plugin(self.fmu)
         except BaseException:
             self.close()
             raise
+
+    def _check_scheduler(self) -> None:
+        """The scheduler unpickles the tasks, so it needs this project too (not to compute: any version)."""
+        try:
+            self.client.run_on_scheduler(environment)
+        except ImportError as exc:
+            raise ClusterError(
+                f"the Dask scheduler at {self.address} cannot import this project ({exc}), and it must "
+                "unpickle the tasks: install this repository in the scheduler's environment"
+            ) from exc
 
     def slots(self) -> int:
         """Worker processes connected now (each runs one batch at a time); waits for the first one."""

@@ -9,6 +9,7 @@ import re
 import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import dask
@@ -179,10 +180,10 @@ def test_an_fmu_whose_hash_differs_on_the_worker_is_refused(plant_fmu, local_clu
         future.result()
 
 
-def test_a_worker_with_other_package_versions_is_refused(plant_fmu, local_cluster):
+def test_a_worker_with_another_environment_is_refused(plant_fmu, local_cluster):
     _, client = local_cluster(1)
     shipped = ShippedFmu(plant_fmu)
-    shipped.versions = shipped.versions | {"numpy": "1.0.0"}
+    shipped.environment = shipped.environment | {"numpy": "1.0.0"}
     with pytest.raises(ClusterError, match=rf"numpy 1\.0\.0 \(client\) vs {re.escape(np.__version__)}"):
         client.register_plugin(shipped)
 
@@ -221,3 +222,30 @@ def test_bad_cluster_values_are_refused(value, workers, message):
 )
 def test_cluster_values_that_are_accepted(value):
     check_cluster(value)
+
+
+def test_a_scheduler_without_this_project_is_named(plant_fmu, tmp_path):
+    scheduler_file = tmp_path / "scheduler.json"
+    blocked = (
+        "import sys; sys.modules['pipeline'] = None; from distributed.cli.dask_scheduler import main; main()"
+    )
+    command = [sys.executable, "-c", blocked, "--host", "127.0.0.1", "--port", "0", "--no-dashboard"]
+    scheduler = subprocess.Popen(
+        command + ["--scheduler-file", str(scheduler_file)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while True:  # until the scheduler has written its address
+            try:
+                address = json.loads(scheduler_file.read_text())["address"]
+                break
+            except (OSError, ValueError, KeyError):
+                assert time.monotonic() < deadline, "the scheduler did not start"
+                time.sleep(0.1)
+        with pytest.raises(ClusterError, match=f"the Dask scheduler at {re.escape(address)} cannot import"):
+            DaskCluster(address, plant_fmu)
+    finally:
+        scheduler.terminate()
+        scheduler.wait(30)
