@@ -3,9 +3,9 @@
 The FMU's bytes travel to every worker inside a worker plugin (`ShippedFmu`), which Dask also runs on
 workers that join or restart later. On the worker the plugin writes the file into the worker's local
 directory and checks its SHA-256, and the environment that decides the numbers (package versions, this
-project's sources), against the client's before any task may use it. A task is one batch of particles: `evaluate_on_worker` runs
-`evaluate_chunk` (the one evaluation path) on the worker's copy, and the worker process keeps its closed
-loops between tasks in evaluate.py's cache, exactly as a local pool worker does.
+project's sources), against the client's before any task may use it. A task is one batch of particles:
+`evaluate_on_worker` runs `evaluate_chunk` (the one evaluation path) on the worker's copy, and the worker
+process keeps its closed loops between tasks in evaluate.py's cache, exactly as a local pool worker does.
 
 When a worker dies while it runs a batch, the scheduler runs the batch again on another worker (or on the
 replacement the dead one's nanny starts); a batch that has killed more than
