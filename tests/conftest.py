@@ -30,3 +30,19 @@ def driven_plant_fmu() -> Path:
 def example_fmus() -> dict[str, Path]:
     """FMUs of the library's example models, by short name."""
     return {name: ensure_fmu(name, BUILD / "fmu" / "examples") for name in EXAMPLES}
+
+
+@pytest.fixture()
+def tiny_profile(tmp_path):
+    """A 4-particle, 2-epoch profile on a 4 s experiment: the optimizer and cluster tests' workload."""
+    experiment = tmp_path / "tiny.toml"
+    experiment.write_text(
+        '[experiment]\ncontroller = "sns"\nduration_s = 4.0\n'
+        "[cost]\nwindow_start_s = 1.0\nwindow_end_s = 4.0\n"
+    )
+    profile = tmp_path / "tiny_profile.toml"
+    profile.write_text(
+        f'[optimize]\nexperiment = "{experiment}"\ncost = "study"\nbackend = "fmu"\n'
+        '[pso]\nvariant = "study"\nparticles = 4\nepochs = 2\nseed = 3\n'
+    )
+    return profile

@@ -12,8 +12,6 @@ import psutil
 import pytest
 from distributed import Client, LocalCluster
 
-from tests.optimize.test_optimize import tiny_profile  # noqa: F401  (the optimizer tests' tiny profile)
-
 
 def _children() -> dict[int, str]:
     found = {}

@@ -20,21 +20,6 @@ from pipeline.pso import load_checkpoint
 REPO = Path(__file__).resolve().parents[2]
 
 
-@pytest.fixture()
-def tiny_profile(tmp_path):
-    experiment = tmp_path / "tiny.toml"
-    experiment.write_text(
-        '[experiment]\ncontroller = "sns"\nduration_s = 4.0\n'
-        "[cost]\nwindow_start_s = 1.0\nwindow_end_s = 4.0\n"
-    )
-    profile = tmp_path / "tiny_profile.toml"
-    profile.write_text(
-        f'[optimize]\nexperiment = "{experiment}"\ncost = "study"\nbackend = "fmu"\n'
-        '[pso]\nvariant = "study"\nparticles = 4\nepochs = 2\nseed = 3\n'
-    )
-    return profile
-
-
 def test_two_stages_lower_the_cost_and_write_every_file(plant_fmu, tiny_profile, tmp_path):
     out = tmp_path / "opt"
     result = run_optimization(load_profile(tiny_profile), plant_fmu, out, workers=1, progress=None)
