@@ -55,7 +55,6 @@ def run_optimization(
 
     `workers` processes evaluate the swarms (default: all cores); with `cluster` ("local" or a scheduler
     address) Dask workers do (SwarmEvaluator)."""
-    started = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
     with ClosedLoop(fmu_path, profile.experiment, 1) as probe:
         spec = probe.network.spec
@@ -82,6 +81,7 @@ def run_optimization(
             if resume and files["result"].is_file():
                 stage_records[stage], current = _finished_stage(files["result"], names)
                 continue
+            stage_started = time.perf_counter()
             sub = subproblem(
                 names, current, STAGES[stage], band=profile.band, context=context | {"stage": stage}
             )
@@ -109,11 +109,13 @@ def run_optimization(
                 "evaluations": result.n_evaluations,
                 "penalized": result.n_penalized,
                 "pso": result.to_dict(),
+                # this invocation's time; a resumed stage reports only the part run after resuming
+                "wall_time_s": time.perf_counter() - stage_started,
             }
             write_json(files["result"], stage_records[stage])
     best = dict(zip(names, map(float, current), strict=True))
     record_ = {
-        "wall_time_s": time.perf_counter() - started,
+        "wall_time_s": sum(r.get("wall_time_s", 0.0) for r in stage_records.values()),
         "profile": profile.to_dict(),
         "seed": profile.pso.rng_seed,
         "stages": {s: {k: v for k, v in r.items() if k != "pso"} for s, r in stage_records.items()},
