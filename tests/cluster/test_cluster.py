@@ -49,17 +49,24 @@ def _optimize(fmu: Path, out: Path, *options: str, env=None) -> None:
     assert done.returncode == 0, done.stderr
 
 
+def _without_timing(value):
+    """A JSON document without its wall times and provenance (they differ between equal runs)."""
+    if isinstance(value, dict):
+        return {k: _without_timing(v) for k, v in value.items() if k not in ("wall_time_s", "provenance")}
+    if isinstance(value, list):
+        return [_without_timing(v) for v in value]
+    return value
+
+
 def _same_run(a: Path, b: Path) -> None:
-    """Two optimizer output directories hold the same run: every file equal, result.json up to its
-    wall time and provenance."""
+    """Two optimizer output directories hold the same run: every file equal, JSON files up to their
+    wall times and provenance."""
     names = sorted(p.name for p in a.iterdir())
     assert names == sorted(p.name for p in b.iterdir())
     for name in names:
-        if name == "result.json":
-            ra, rb = (json.loads((d / name).read_text()) for d in (a, b))
-            for r in (ra, rb):
-                del r["wall_time_s"], r["provenance"]
-            assert ra == rb
+        if name.endswith(".json") and not name.startswith("checkpoint"):
+            ra, rb = (_without_timing(json.loads((d / name).read_text())) for d in (a, b))
+            assert ra == rb, name
         else:
             assert (a / name).read_bytes() == (b / name).read_bytes(), name
 
