@@ -281,21 +281,29 @@ def validate(x: Experiment) -> None:
     )
 
 
-def load_experiment(name_or_path: str | Path) -> Experiment:
-    """A built-in experiment by name (passive, fsa, ...) or an experiment file."""
+def read_toml(
+    name_or_path: str | Path, builtin_dir: Path, what: str, error: type[ValueError]
+) -> tuple[Path, dict]:
+    """A built-in TOML file by name (a .toml in builtin_dir) or a path: (its path, its parsed document).
+
+    what: "experiment" or "profile", for the messages; error: the exception class to raise.
+    """
     path = Path(name_or_path)
     if path.suffix != ".toml":
-        builtin = BUILTIN_DIR / f"{name_or_path}.toml"
+        builtin = builtin_dir / f"{name_or_path}.toml"
         if not builtin.is_file():
-            known = sorted(p.stem for p in BUILTIN_DIR.glob("*.toml"))
-            raise ExperimentError(
-                f"unknown experiment {name_or_path!r}; built-in ones are {known}, or give a .toml file"
-            )
+            known = sorted(p.stem for p in builtin_dir.glob("*.toml"))
+            raise error(f"unknown {what} {name_or_path!r}; built-in ones are {known}, or give a .toml file")
         path = builtin
     try:
-        data = tomllib.loads(path.read_text())
+        return path, tomllib.loads(path.read_text())
     except FileNotFoundError:
-        raise ExperimentError(f"experiment file {path} does not exist") from None
+        raise error(f"{what} file {path} does not exist") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ExperimentError(f"{path}: not valid TOML: {exc}") from exc
+        raise error(f"{path}: not valid TOML: {exc}") from exc
+
+
+def load_experiment(name_or_path: str | Path) -> Experiment:
+    """A built-in experiment by name (passive, fsa, ...) or an experiment file."""
+    path, data = read_toml(name_or_path, BUILTIN_DIR, "experiment", ExperimentError)
     return experiment_from_dict(data, path.stem, str(path))

@@ -13,11 +13,10 @@ Built-in profiles: paper (the study's settings) and quick (a few minutes on two 
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from pipeline.cosim.experiment import Experiment, ExperimentError, load_experiment, validate
+from pipeline.cosim.experiment import Experiment, ExperimentError, load_experiment, read_toml, validate
 from pipeline.pso import PSOConfig
 
 PROFILE_DIR = Path(__file__).resolve().parent / "profiles"
@@ -93,20 +92,7 @@ _KEYS = {
 
 def load_profile(name_or_path: str | Path, seed: int | None = None, cost: str | None = None) -> Profile:
     """A built-in profile by name or a profile file; `seed` and `cost` override the file's values."""
-    path = Path(name_or_path)
-    if path.suffix != ".toml":
-        path = PROFILE_DIR / f"{name_or_path}.toml"
-        if not path.is_file():
-            known = sorted(p.stem for p in PROFILE_DIR.glob("*.toml"))
-            raise ProfileError(
-                f"unknown profile {name_or_path!r}; built-in ones are {known}, or give a .toml file"
-            )
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ProfileError(f"profile file {path} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ProfileError(f"{path}: not valid TOML: {exc}") from exc
+    path, data = read_toml(name_or_path, PROFILE_DIR, "profile", ProfileError)
     unknown = sorted(set(data) - set(_KEYS))
     if unknown:
         raise ProfileError(f"{path}: unknown section(s) {unknown}; expected {sorted(_KEYS)}")
