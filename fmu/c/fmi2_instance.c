@@ -5,8 +5,13 @@
  * Value references are contiguous ranges: states, state derivatives, inputs, parameters, calculated
  * parameters, algebraic variables (outputs and locals). Every error is reported through the logger and
  * returns fmi2Error (or fmi2Discard for a co-simulation step the solver could not complete); no call
- * aborts or leaves the instance half-updated. There is no global mutable state. */
-
+ * aborts or leaves the instance half-updated.
+ *
+ * Process-wide state: exactly one, the registry of live instances (a linked list and its lock). Every
+ * function looks its instance up there before touching it, so a NULL, freed or foreign pointer is refused
+ * without being dereferenced. The registry holds pointers only; no instance reads another one's data, so
+ * instances cannot influence each other's results. FMU states are owned by the instance that created
+ * them and kept in a per-instance list for the same reason. */
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -16,6 +21,21 @@
 #include "model_equations.h"
 #include "model_info.h"
 #include "rosenbrock.h"
+
+#if defined(_WIN32)
+#define WIN32_LEAN_AND_MEAN
+#include <windows.h>
+typedef SRWLOCK RegistryLock;
+#define REGISTRY_LOCK_INIT SRWLOCK_INIT
+#define registry_lock_acquire(l) AcquireSRWLockExclusive(l)
+#define registry_lock_release(l) ReleaseSRWLockExclusive(l)
+#else
+#include <pthread.h>
+typedef pthread_mutex_t RegistryLock;
+#define REGISTRY_LOCK_INIT PTHREAD_MUTEX_INITIALIZER
+#define registry_lock_acquire(l) pthread_mutex_lock(l)
+#define registry_lock_release(l) pthread_mutex_unlock(l)
+#endif
 
 #define LEN(n) ((n) > 0 ? (n) : 1)
 
@@ -53,8 +73,16 @@ typedef struct {
     double p[LEN(NP)];
 } ModelData;
 
-typedef struct {
+/* An FMU state handed out by fmi2GetFMUstate/fmi2DeSerializeFMUstate: a node of its instance's list. */
+typedef struct SavedState {
+    struct SavedState *next;
     ModelData d;
+} SavedState;
+
+typedef struct Instance {
+    ModelData d;
+    struct Instance *next_live; /* the registry's link; read and written under the registry lock only */
+    SavedState *states;         /* the FMU states this instance created and has not freed */
     fmi2Type type;
     char *name;
     fmi2CallbackFunctions cb;
@@ -73,6 +101,42 @@ typedef struct {
     casadi_real *w;
     RosWorkspace ros;
 } Instance;
+
+/* ------------------------------------------------------------------------------------------------ */
+/* the registry of live instances (the only process-wide state)                                      */
+
+static RegistryLock registry_lock = REGISTRY_LOCK_INIT;
+static Instance *registry_head = NULL;
+
+static void registry_add(Instance *inst) {
+    registry_lock_acquire(&registry_lock);
+    inst->next_live = registry_head;
+    registry_head = inst;
+    registry_lock_release(&registry_lock);
+}
+
+/* 1 when c is a live instance. Only pointer values are compared: c itself is never dereferenced. */
+static int registry_contains(const void *c) {
+    int found = 0;
+    registry_lock_acquire(&registry_lock);
+    for (const Instance *i = registry_head; i != NULL && !found; i = i->next_live) found = (const void *)i == c;
+    registry_lock_release(&registry_lock);
+    return found;
+}
+
+/* Unlink c when it is live; 1 when it was. Check and removal are one step, so only one free can win. */
+static int registry_remove(const void *c) {
+    int found = 0;
+    registry_lock_acquire(&registry_lock);
+    for (Instance **link = &registry_head; *link != NULL; link = &(*link)->next_live)
+        if ((const void *)*link == c) {
+            *link = (*link)->next_live;
+            found = 1;
+            break;
+        }
+    registry_lock_release(&registry_lock);
+    return found;
+}
 
 /* ------------------------------------------------------------------------------------------------ */
 /* logging and checks                                                                               */
@@ -117,10 +181,10 @@ static const char *mode_name(int mode) {
     }
 }
 
-/* Returns nonzero (and logs) when the call is not allowed: NULL instance, wrong mode. */
+/* Returns nonzero (and logs) when the call is not allowed: no live instance, wrong mode. A NULL, freed or
+ * foreign pointer has no logger to report to; it gets fmi2Error only. */
 static int bad_call(Instance *inst, const char *function, int allowed_modes) {
-    if (inst == NULL) return 1;
-    if (memcmp(inst->d.magic, STATE_MAGIC, 8) != 0) return 1; /* freed or foreign pointer */
+    if (!registry_contains(inst)) return 1;
     if (!(inst->d.mode & allowed_modes)) {
         if (inst->d.mode != MODE_ERROR)
             fail(inst, "%s is not allowed in %s", function, mode_name(inst->d.mode));
@@ -262,16 +326,23 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     inst->d.mode = MODE_INSTANTIATED;
     set_start_values(inst);
     update_tolerances(inst);
+    registry_add(inst);
     return inst;
 }
 
 void fmi2FreeInstance(fmi2Component c) {
     Instance *inst = (Instance *)c;
-    if (bad_call(inst, "fmi2FreeInstance", ANY_MODE_BUT_START)) return;
+    if (!registry_remove(inst)) return; /* NULL, already freed or foreign: nothing to free */
+    log_message(inst, fmi2OK, "logCalls", "fmi2FreeInstance");
     fmi2CallbackFreeMemory release = inst->cb.freeMemory;
+    /* FMI 2.0 (2.1.5): freeing an instance frees everything its functions allocated, states included */
+    while (inst->states != NULL) {
+        SavedState *next = inst->states->next;
+        release(inst->states);
+        inst->states = next;
+    }
     void *blocks[] = {inst->name, inst->arg, inst->res, inst->iw, inst->w, inst->ros.work, inst->ros.pivots};
     for (size_t i = 0; i < sizeof blocks / sizeof blocks[0]; i++) release(blocks[i]);
-    memset(inst->d.magic, 0, sizeof inst->d.magic); /* a later call with this pointer is recognised */
     release(inst);
 }
 
@@ -449,32 +520,92 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 /* ------------------------------------------------------------------------------------------------ */
 /* FMU state                                                                                         */
 
+/* The modes an instance of each interface can be in: a restored state must not move an instance into the
+ * other interface's state machine. */
+#define MODES_ME (MODE_INSTANTIATED | MODE_INIT | MODE_EVENT | MODE_CONTINUOUS | MODE_TERMINATED | MODE_ERROR)
+#define MODES_CS \
+    (MODE_INSTANTIATED | MODE_INIT | MODE_STEP_COMPLETE | MODE_STEP_FAILED | MODE_TERMINATED | MODE_ERROR)
+
+/* fmi2Error (logged) for a state that cannot be restored into inst, else fmi2OK. Serialized bytes may come from any
+ * file, so everything the integrator and the model rely on is checked, as fmi2SetReal would. */
+static fmi2Status check_state(Instance *inst, const char *fn, const ModelData *s) {
+    const int modes = inst->type == fmi2ModelExchange ? MODES_ME : MODES_CS;
+    if (memcmp(s->magic, STATE_MAGIC, 8) != 0)
+        return fail(inst, "%s: the bytes are not a serialized state of this FMU", fn);
+    if (strncmp(s->guid, MODEL_GUID, sizeof s->guid) != 0)
+        return fail(inst, "%s: the state was saved by an FMU with another GUID (this one is %s)", fn, MODEL_GUID);
+    if (!(s->mode > 0 && (s->mode & (s->mode - 1)) == 0 && (s->mode & modes)))
+        return fail(inst, "%s: the state's mode %d is not one of a %s instance", fn, s->mode,
+                    inst->type == fmi2ModelExchange ? "model-exchange" : "co-simulation");
+    if (!isfinite(s->time) || !(s->rtol > 0.0 && s->rtol < 1.0) || !(s->h_next >= 0.0 && isfinite(s->h_next)))
+        return fail(inst, "%s: the state's time %g, tolerance %g or step %g is invalid", fn, s->time, s->rtol,
+                    s->h_next);
+    for (int i = 0; i < NX + NU; i++) {
+        const double v = i < NX ? s->x[i] : s->u[i - NX];
+        if (!isfinite(v))
+            return fail(inst, "%s: the state's '%s' = %g is not finite", fn,
+                        VARIABLE_NAMES[i < NX ? VR_X + i : VR_U + i - NX], v);
+    }
+    for (int k = 0; k < NP; k++)
+        if (!(s->p[k] >= P_MIN[k] && s->p[k] <= P_MAX[k])) /* also refuses NaN */
+            return fail(inst, "%s: the state's parameter '%s' = %.17g is outside its range [%g, %g]", fn,
+                        VARIABLE_NAMES[VR_P + k], s->p[k], P_MIN[k], P_MAX[k]);
+    return fmi2OK;
+}
+
+/* The node of inst's list that `state` points to, or NULL. Only pointer values are compared. */
+static SavedState *owned_state(const Instance *inst, const void *state) {
+    for (SavedState *s = inst->states; s != NULL; s = s->next)
+        if ((const void *)s == state) return s;
+    return NULL;
+}
+
+static SavedState *new_state(Instance *inst) {
+    SavedState *s = allocate(&inst->cb, 1, sizeof *s);
+    if (s == NULL) return NULL;
+    s->next = inst->states;
+    inst->states = s;
+    return s;
+}
+
+/* The state to write into: a new one when *FMUstate is NULL, else one of inst's (NULL and logged if not). */
+static SavedState *target_state(Instance *inst, const char *fn, fmi2FMUstate current) {
+    SavedState *s = current == NULL ? new_state(inst) : owned_state(inst, current);
+    if (s == NULL) {
+        if (current == NULL)
+            fail(inst, "%s: out of memory", fn);
+        else
+            fail(inst, "%s: *FMUstate %p is not a state of this instance (pass NULL for a new one)", fn, current);
+    }
+    return s;
+}
+
+/* inst's state `state`, or NULL (and logged) when it is none of them: freed, foreign or NULL. */
+static SavedState *existing_state(Instance *inst, const char *fn, fmi2FMUstate state) {
+    SavedState *s = owned_state(inst, state);
+    if (s == NULL)
+        fail(inst, "%s: FMUstate %p is not a state of this instance (states are per instance; use "
+                   "fmi2SerializeFMUstate to move one to another instance)", fn, state);
+    return s;
+}
+
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     Instance *inst = (Instance *)c;
     if (bad_call(inst, "fmi2GetFMUstate", ANY_MODE_BUT_START)) return fmi2Error;
     if (null_argument(inst, "fmi2GetFMUstate", "FMUstate", FMUstate, 1)) return fmi2Error;
-    ModelData *saved = (ModelData *)*FMUstate;
-    if (saved == NULL) {
-        saved = allocate(&inst->cb, 1, sizeof(ModelData));
-        if (saved == NULL) return fail(inst, "fmi2GetFMUstate: out of memory");
-    } else if (memcmp(saved->magic, STATE_MAGIC, 8) != 0)
-        return fail(inst, "fmi2GetFMUstate: *FMUstate is not a state of this FMU");
-    memcpy(saved, &inst->d, sizeof(ModelData));
+    SavedState *saved = target_state(inst, "fmi2GetFMUstate", *FMUstate);
+    if (saved == NULL) return fmi2Error;
+    memcpy(&saved->d, &inst->d, sizeof saved->d);
     *FMUstate = saved;
     return fmi2OK;
-}
-
-static int valid_state(const ModelData *s) {
-    return memcmp(s->magic, STATE_MAGIC, 8) == 0 && strncmp(s->guid, MODEL_GUID, sizeof s->guid) == 0;
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     Instance *inst = (Instance *)c;
     if (bad_call(inst, "fmi2SetFMUstate", ANY_MODE_BUT_START)) return fmi2Error;
-    if (null_argument(inst, "fmi2SetFMUstate", "FMUstate", FMUstate, 1)) return fmi2Error;
-    const ModelData *saved = (const ModelData *)FMUstate;
-    if (!valid_state(saved)) return fail(inst, "fmi2SetFMUstate: the state does not belong to this FMU");
-    memcpy(&inst->d, saved, sizeof(ModelData));
+    const SavedState *saved = existing_state(inst, "fmi2SetFMUstate", FMUstate);
+    if (saved == NULL || check_state(inst, "fmi2SetFMUstate", &saved->d) != fmi2OK) return fmi2Error;
+    memcpy(&inst->d, &saved->d, sizeof(ModelData));
     inst->pc_valid = 0;
     invalidate(inst);
     update_tolerances(inst);
@@ -485,8 +616,14 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     Instance *inst = (Instance *)c;
     if (bad_call(inst, "fmi2FreeFMUstate", ANY_MODE_BUT_START)) return fmi2Error;
     if (FMUstate == NULL || *FMUstate == NULL) return fmi2OK;
-    memset(*FMUstate, 0, sizeof(ModelData));
-    inst->cb.freeMemory(*FMUstate);
+    if (existing_state(inst, "fmi2FreeFMUstate", *FMUstate) == NULL) return fmi2Error;
+    for (SavedState **link = &inst->states; *link != NULL; link = &(*link)->next)
+        if ((void *)*link == *FMUstate) {
+            SavedState *gone = *link;
+            *link = gone->next;
+            inst->cb.freeMemory(gone);
+            break;
+        }
     *FMUstate = NULL;
     return fmi2OK;
 }
@@ -495,7 +632,7 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, si
     Instance *inst = (Instance *)c;
     if (bad_call(inst, "fmi2SerializedFMUstateSize", ANY_MODE_BUT_START)) return fmi2Error;
     if (null_argument(inst, "fmi2SerializedFMUstateSize", "size", size, 1)) return fmi2Error;
-    (void)FMUstate;
+    if (existing_state(inst, "fmi2SerializedFMUstateSize", FMUstate) == NULL) return fmi2Error;
     *size = sizeof(ModelData);
     return fmi2OK;
 }
@@ -503,45 +640,49 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, si
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size) {
     Instance *inst = (Instance *)c;
     if (bad_call(inst, "fmi2SerializeFMUstate", ANY_MODE_BUT_START)) return fmi2Error;
-    if (null_argument(inst, "fmi2SerializeFMUstate", "FMUstate", FMUstate, 1) ||
-        null_argument(inst, "fmi2SerializeFMUstate", "serializedState", serializedState, 1))
-        return fmi2Error;
+    if (null_argument(inst, "fmi2SerializeFMUstate", "serializedState", serializedState, 1)) return fmi2Error;
+    const SavedState *saved = existing_state(inst, "fmi2SerializeFMUstate", FMUstate);
+    if (saved == NULL) return fmi2Error;
     if (size != sizeof(ModelData))
         return fail(inst, "fmi2SerializeFMUstate: buffer size %zu, expected %zu", size, sizeof(ModelData));
-    if (!valid_state((const ModelData *)FMUstate))
-        return fail(inst, "fmi2SerializeFMUstate: the state does not belong to this FMU");
-    memcpy(serializedState, FMUstate, sizeof(ModelData));
+    memcpy(serializedState, &saved->d, sizeof(ModelData));
     return fmi2OK;
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
                                    fmi2FMUstate *FMUstate) {
     Instance *inst = (Instance *)c;
-    if (bad_call(inst, "fmi2DeSerializeFMUstate", ANY_MODE_BUT_START)) return fmi2Error;
-    if (null_argument(inst, "fmi2DeSerializeFMUstate", "serializedState", serializedState, 1) ||
-        null_argument(inst, "fmi2DeSerializeFMUstate", "FMUstate", FMUstate, 1))
+    const char *fn = "fmi2DeSerializeFMUstate";
+    if (bad_call(inst, fn, ANY_MODE_BUT_START)) return fmi2Error;
+    if (null_argument(inst, fn, "serializedState", serializedState, 1) || null_argument(inst, fn, "FMUstate", FMUstate, 1))
         return fmi2Error;
-    if (size != sizeof(ModelData))
-        return fail(inst, "fmi2DeSerializeFMUstate: %zu bytes, expected %zu", size, sizeof(ModelData));
+    if (size != sizeof(ModelData)) return fail(inst, "%s: %zu bytes, expected %zu", fn, size, sizeof(ModelData));
     ModelData candidate;
     memcpy(&candidate, serializedState, sizeof candidate);
-    if (!valid_state(&candidate))
-        return fail(inst, "fmi2DeSerializeFMUstate: the bytes are not a serialized state of this FMU");
-    if (!isfinite(candidate.time) || !ros_all_finite(candidate.x, NX) || !ros_all_finite(candidate.u, NU) ||
-        !ros_all_finite(candidate.p, NP))
-        return fail(inst, "fmi2DeSerializeFMUstate: the serialized state holds non-finite values");
-    ModelData *saved = (ModelData *)*FMUstate;
-    if (saved == NULL) {
-        saved = allocate(&inst->cb, 1, sizeof(ModelData));
-        if (saved == NULL) return fail(inst, "fmi2DeSerializeFMUstate: out of memory");
-    }
-    memcpy(saved, &candidate, sizeof candidate);
+    if (check_state(inst, fn, &candidate) != fmi2OK) return fmi2Error;
+    SavedState *saved = target_state(inst, fn, *FMUstate);
+    if (saved == NULL) return fmi2Error;
+    memcpy(&saved->d, &candidate, sizeof candidate);
     *FMUstate = saved;
     return fmi2OK;
 }
 
 /* ------------------------------------------------------------------------------------------------ */
 /* directional derivatives from the generated Jacobian d(xdot, z)/d(x, u)                            */
+
+/* Row of the full Jacobian for an unknown (a derivative or an algebraic variable), or -1. */
+static int jacobian_row(fmi2ValueReference r) {
+    if (r >= VR_DX && r < VR_U) return (int)(r - VR_DX);
+    if (r >= VR_Z && r < VR_END) return NX + (int)(r - VR_Z);
+    return -1;
+}
+
+/* Column of the full Jacobian for a known (a state or an input), or -1. */
+static int jacobian_column(fmi2ValueReference r) {
+    if (r < VR_DX) return (int)(r - VR_X);
+    if (r >= VR_U && r < VR_P) return NX + (int)(r - VR_U);
+    return -1;
+}
 
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
                                         const fmi2ValueReference vKnown_ref[], size_t nKnown, const fmi2Real dvKnown[],
@@ -554,29 +695,23 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
         null_argument(inst, fn, "dvKnown", dvKnown, nKnown) || null_argument(inst, fn, "dvUnknown", dvUnknown, nUnknown))
         return fmi2Error;
     enum { ROWS = NX + NZ, COLS = NX + NU };
-    int row[LEN(ROWS)], col[LEN(COLS)];
-    for (size_t i = 0; i < nUnknown; i++) {
-        const fmi2ValueReference r = vUnknown_ref[i];
-        if (r >= VR_DX && r < VR_U) row[i] = (int)(r - VR_DX);
-        else if (r >= VR_Z && r < VR_END) row[i] = NX + (int)(r - VR_Z);
-        else return fail(inst, "%s: unknown %u is not a state derivative or an algebraic variable", fn, r);
-        if (i >= ROWS) return fail(inst, "%s: more unknowns than rows", fn);
-    }
+    /* validate every reference first, so that a refused call writes nothing */
+    for (size_t i = 0; i < nUnknown; i++)
+        if (jacobian_row(vUnknown_ref[i]) < 0)
+            return fail(inst, "%s: unknown %u is not a state derivative or an algebraic variable", fn, vUnknown_ref[i]);
     for (size_t j = 0; j < nKnown; j++) {
-        const fmi2ValueReference r = vKnown_ref[j];
-        if (r < VR_DX) col[j] = (int)(r - VR_X);
-        else if (r >= VR_U && r < VR_P) col[j] = NX + (int)(r - VR_U);
-        else return fail(inst, "%s: known %u is not a state or an input", fn, r);
-        if (!isfinite(dvKnown[j])) return fail(inst, "%s: dvKnown[%zu] is not finite", fn, j);
-        if (j >= COLS) return fail(inst, "%s: more knowns than columns", fn);
+        if (jacobian_column(vKnown_ref[j]) < 0)
+            return fail(inst, "%s: known %u is not a state or an input", fn, vKnown_ref[j]);
+        if (!isfinite(dvKnown[j])) return fail(inst, "%s: dvKnown[%zu] = %g is not finite", fn, j, dvKnown[j]);
     }
     double jac_all[LEN(ROWS * COLS)];
     if (call(inst, model_full_jacobian, inst->d.time, inst->d.x, jac_all, NULL) != 0 || !ros_all_finite(jac_all, ROWS * COLS))
         return fail(inst, "%s: the Jacobian is not finite at t = %.17g", fn, inst->d.time);
     for (size_t i = 0; i < nUnknown; i++) {
-        double s = 0.0;
-        for (size_t j = 0; j < nKnown; j++) s += jac_all[col[j] * ROWS + row[i]] * dvKnown[j];
-        dvUnknown[i] = s;
+        const int row = jacobian_row(vUnknown_ref[i]);
+        double sum = 0.0;
+        for (size_t j = 0; j < nKnown; j++) sum += jac_all[jacobian_column(vKnown_ref[j]) * ROWS + row] * dvKnown[j];
+        dvUnknown[i] = sum;
     }
     return fmi2OK;
 }
@@ -613,6 +748,8 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     if (!isfinite(t) || !isfinite(h))
         return fail(inst, "fmi2DoStep: communication point %g and step %g must be finite", t, h);
     if (!(h > 0.0)) return fail(inst, "fmi2DoStep: communicationStepSize %g must be > 0", h);
+    if (!isfinite(t + h) || !(t + h > t))
+        return fail(inst, "fmi2DoStep: a step of %g from t = %.17g does not advance time in double precision", h, t);
     if (fabs(t - inst->d.time) > 1e-9 * fmax(1.0, fabs(t)))
         return fail(inst, "fmi2DoStep: communication point %.17g does not match the FMU's time %.17g", t, inst->d.time);
     RosProblem prob = {NX, rhs, jac, inst, inst->d.rtol, inst->atol, h, MAX_STEPS_PER_COMMUNICATION_STEP};
@@ -638,47 +775,55 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
 
 fmi2Status fmi2CancelStep(fmi2Component c) {
     Instance *inst = (Instance *)c;
-    if (inst == NULL) return fmi2Error;
+    if (bad_call(inst, "fmi2CancelStep", ANY_MODE_BUT_START)) return fmi2Error;
     return fail(inst, "fmi2CancelStep: steps are never asynchronous in this FMU");
 }
 
-static fmi2Status status_query(Instance *inst, const char *fn) {
+/* answered_kind of a query that answers no status kind (fmi2DoStep never returns fmi2Pending) */
+#define NO_KIND (-1)
+
+/* The checks every status query shares: a live co-simulation instance after a step, a value pointer, and a
+ * status kind the query answers (others get fmi2Discard, as FMI 2.0 section 4.2.3 asks). */
+static fmi2Status status_query(Instance *inst, const char *fn, const void *value, int kind, int answered_kind) {
     if (bad_call(inst, fn, MODE_STEP_COMPLETE | MODE_STEP_FAILED | MODE_TERMINATED)) return fmi2Error;
+    if (null_argument(inst, fn, "value", value, 1)) return fmi2Error;
+    if (answered_kind == NO_KIND || kind != answered_kind) {
+        log_message(inst, fmi2Discard, "logStatusDiscard", "%s: status kind %d is not provided by this FMU", fn, kind);
+        return fmi2Discard;
+    }
     return fmi2OK;
 }
 
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
     Instance *inst = (Instance *)c;
-    if (status_query(inst, "fmi2GetStatus") != fmi2OK) return fmi2Error;
-    if (s != fmi2DoStepStatus || value == NULL) return fmi2Discard;
+    const fmi2Status status = status_query(inst, "fmi2GetStatus", value, (int)s, fmi2DoStepStatus);
+    if (status != fmi2OK) return status;
     *value = inst->d.mode == MODE_STEP_FAILED ? fmi2Discard : fmi2OK;
     return fmi2OK;
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
     Instance *inst = (Instance *)c;
-    if (status_query(inst, "fmi2GetRealStatus") != fmi2OK) return fmi2Error;
-    if (s != fmi2LastSuccessfulTime || value == NULL) return fmi2Discard;
+    const fmi2Status status = status_query(inst, "fmi2GetRealStatus", value, (int)s, fmi2LastSuccessfulTime);
+    if (status != fmi2OK) return status;
     *value = inst->d.time;
     return fmi2OK;
 }
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
-    (void)s; (void)value;
-    return status_query((Instance *)c, "fmi2GetIntegerStatus") == fmi2OK ? fmi2Discard : fmi2Error;
+    return status_query((Instance *)c, "fmi2GetIntegerStatus", value, (int)s, NO_KIND);
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
     Instance *inst = (Instance *)c;
-    if (status_query(inst, "fmi2GetBooleanStatus") != fmi2OK) return fmi2Error;
-    if (s != fmi2Terminated || value == NULL) return fmi2Discard;
+    const fmi2Status status = status_query(inst, "fmi2GetBooleanStatus", value, (int)s, fmi2Terminated);
+    if (status != fmi2OK) return status;
     *value = fmi2False;
     return fmi2OK;
 }
 
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
-    (void)s; (void)value;
-    return status_query((Instance *)c, "fmi2GetStringStatus") == fmi2OK ? fmi2Discard : fmi2Error;
+    return status_query((Instance *)c, "fmi2GetStringStatus", value, (int)s, NO_KIND);
 }
 
 /* ------------------------------------------------------------------------------------------------ */
