@@ -10,6 +10,7 @@ from __future__ import annotations
 import itertools
 import shutil
 import tempfile
+import weakref
 from ctypes import byref
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,7 +41,10 @@ class LogRecord:
 
 # fmpy's C logger proxy (which formats the FMU's printf-style messages) keeps ONE Python target for the
 # whole process, so every MessageLog shares one dispatcher and is told apart by its componentEnvironment.
-_LOGS: dict[int, MessageLog] = {}
+# The table holds the logs weakly: a log lives as long as its owner (the instance's `message_log`), so
+# creating and dropping instances for days does not accumulate logs; a message for a log already gone
+# is dropped.
+_LOGS: weakref.WeakValueDictionary[int, MessageLog] = weakref.WeakValueDictionary()
 _STATUS_NAMES = _STATUS
 
 

@@ -8,23 +8,9 @@ import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 
-from fmu.runtime import LoadedFmu, MessageLog
+from fmu.runtime import MessageLog
 
-
-@pytest.fixture(scope="module")
-def plant(plant_fmu):
-    with LoadedFmu(plant_fmu) as fmu:
-        yield fmu
-
-
-def started(fmu, inputs=None, tolerance=None):
-    s = fmu.instantiate()
-    s.setupExperiment(tolerance=tolerance)
-    s.enterInitializationMode()
-    s.exitInitializationMode()
-    if inputs:
-        s.setReal([fmu.vr[n] for n in inputs], list(inputs.values()))
-    return s
+from .helpers import expect_error, started
 
 
 def outputs(fmu, s):
@@ -143,17 +129,10 @@ def _double_p():
     return POINTER(c_double)
 
 
-def _expect_error(call, log: MessageLog, fragment: str):
-    with pytest.raises(FMICallException) as error:
-        call()
-    assert error.value.status == 3  # fmi2Error
-    assert fragment in log.last("ERROR"), log.records
-
-
 def test_bad_calls_are_refused_with_a_logged_reason(plant):
     # wrong mode: doStep before initialization
     s = plant.instantiate()
-    _expect_error(lambda: s.doStep(0.0, 0.01), s.message_log, "fmi2DoStep is not allowed in instantiated")
+    expect_error(lambda: s.doStep(0.0, 0.01), s.message_log, "fmi2DoStep is not allowed in instantiated")
     s.freeInstance()
     cases = [
         (lambda s: s.doStep(0.5, 0.01), "does not match the FMU's time"),
@@ -170,7 +149,7 @@ def test_bad_calls_are_refused_with_a_logged_reason(plant):
     ]
     for call, fragment in cases:
         s = started(plant)
-        _expect_error(lambda s=s, call=call: call(s), s.message_log, fragment)
+        expect_error(lambda s=s, call=call: call(s), s.message_log, fragment)
         # after an error only reset, free and state restoration remain; reset gives a usable instance again
         s.reset()
         s.setupExperiment()
@@ -183,7 +162,7 @@ def test_bad_calls_are_refused_with_a_logged_reason(plant):
 def test_out_of_range_parameters_are_refused_and_change_nothing(plant):
     for name, value in [("body.mass", -60.0), ("muscle_cw.width", 0.0), ("muscle_ccw.damping", 0.0)]:
         s = plant.instantiate()
-        _expect_error(
+        expect_error(
             lambda s=s, n=name, v=value: s.setReal([plant.vr[n]], [v]), s.message_log, "outside its range"
         )
         assert name in s.message_log.last("ERROR")
