@@ -57,6 +57,7 @@ typedef enum {
                   MODE_TERMINATED | MODE_ERROR)
 #define MASK_SET (MODE_INSTANTIATED | MODE_INIT | MODE_EVENT | MODE_CONTINUOUS | MODE_STEP_COMPLETE)
 #define MASK_BEFORE_INIT_DONE (MODE_INSTANTIATED | MODE_INIT)
+#define MASK_ME_GET (MODE_INIT | MODE_EVENT | MODE_CONTINUOUS | MODE_TERMINATED | MODE_ERROR)
 
 #define STATE_MAGIC "BALFMUS1"
 
@@ -181,15 +182,32 @@ static const char *mode_name(int mode) {
     }
 }
 
-/* Returns nonzero (and logs) when the call is not allowed: no live instance, wrong mode. A NULL, freed or
- * foreign pointer has no logger to report to; it gets fmi2Error only. */
+/* Flags in bad_call's allowed_modes for the functions of one interface only. */
+#define ONLY_ME (1 << 16)
+#define ONLY_CS (1 << 17)
+
+static const char *interface_name(fmi2Type type) {
+    return type == fmi2ModelExchange ? "model-exchange" : "co-simulation";
+}
+
+/* Returns nonzero (and logs) when the call is not allowed: no live instance, wrong mode, or a function of
+ * the other interface. A NULL, freed or foreign pointer has no logger to report to; it gets fmi2Error only.
+ * A refused call puts the instance in the error state (one already there stays). */
 static int bad_call(Instance *inst, const char *function, int allowed_modes) {
     if (!registry_contains(inst)) return 1;
-    if (!(inst->d.mode & allowed_modes)) {
-        if (inst->d.mode != MODE_ERROR)
-            fail(inst, "%s is not allowed in %s", function, mode_name(inst->d.mode));
+    const int wrong_interface = ((allowed_modes & ONLY_ME) && inst->type != fmi2ModelExchange) ||
+                                ((allowed_modes & ONLY_CS) && inst->type != fmi2CoSimulation);
+    if (wrong_interface || !(inst->d.mode & allowed_modes)) {
+        char reason[256];
+        if (wrong_interface)
+            snprintf(reason, sizeof reason, "%s is not a function of a %s instance", function,
+                     interface_name(inst->type));
         else
-            LOG_ERROR(inst, "%s is not allowed in %s", function, mode_name(inst->d.mode));
+            snprintf(reason, sizeof reason, "%s is not allowed in %s", function, mode_name(inst->d.mode));
+        if (inst->d.mode != MODE_ERROR)
+            fail(inst, "%s", reason);
+        else
+            LOG_ERROR(inst, "%s", reason);
         return 1;
     }
     log_message(inst, fmi2OK, "logCalls", "%s", function);
@@ -723,7 +741,7 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
                                        const fmi2Integer order[], const fmi2Real value[]) {
     Instance *inst = (Instance *)c;
     (void)vr; (void)order; (void)value;
-    if (bad_call(inst, "fmi2SetRealInputDerivatives", MODE_INSTANTIATED | MODE_INIT | MODE_STEP_COMPLETE))
+    if (bad_call(inst, "fmi2SetRealInputDerivatives", ONLY_CS | MODE_INSTANTIATED | MODE_INIT | MODE_STEP_COMPLETE))
         return fmi2Error;
     if (nvr == 0) return fmi2OK;
     return fail(inst, "fmi2SetRealInputDerivatives: inputs are held constant over a step (canInterpolateInputs=false)");
@@ -733,7 +751,8 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
                                         const fmi2Integer order[], fmi2Real value[]) {
     Instance *inst = (Instance *)c;
     (void)vr; (void)order; (void)value;
-    if (bad_call(inst, "fmi2GetRealOutputDerivatives", MODE_STEP_COMPLETE | MODE_STEP_FAILED | MODE_TERMINATED | MODE_ERROR))
+    if (bad_call(inst, "fmi2GetRealOutputDerivatives",
+                 ONLY_CS | MODE_STEP_COMPLETE | MODE_STEP_FAILED | MODE_TERMINATED | MODE_ERROR))
         return fmi2Error;
     if (nvr == 0) return fmi2OK;
     return fail(inst, "fmi2GetRealOutputDerivatives: not provided (maxOutputDerivativeOrder=0)");
@@ -743,7 +762,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     Instance *inst = (Instance *)c;
     (void)noSetFMUStatePriorToCurrentPoint;
-    if (bad_call(inst, "fmi2DoStep", MODE_STEP_COMPLETE)) return fmi2Error;
+    if (bad_call(inst, "fmi2DoStep", ONLY_CS | MODE_STEP_COMPLETE)) return fmi2Error;
     const double t = currentCommunicationPoint, h = communicationStepSize;
     if (!isfinite(t) || !isfinite(h))
         return fail(inst, "fmi2DoStep: communication point %g and step %g must be finite", t, h);
@@ -775,7 +794,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
 
 fmi2Status fmi2CancelStep(fmi2Component c) {
     Instance *inst = (Instance *)c;
-    if (bad_call(inst, "fmi2CancelStep", ANY_MODE_BUT_START)) return fmi2Error;
+    if (bad_call(inst, "fmi2CancelStep", ONLY_CS | ANY_MODE_BUT_START)) return fmi2Error;
     return fail(inst, "fmi2CancelStep: steps are never asynchronous in this FMU");
 }
 
@@ -785,7 +804,7 @@ fmi2Status fmi2CancelStep(fmi2Component c) {
 /* The checks every status query shares: a live co-simulation instance after a step, a value pointer, and a
  * status kind the query answers (others get fmi2Discard, as FMI 2.0 section 4.2.3 asks). */
 static fmi2Status status_query(Instance *inst, const char *fn, const void *value, int kind, int answered_kind) {
-    if (bad_call(inst, fn, MODE_STEP_COMPLETE | MODE_STEP_FAILED | MODE_TERMINATED)) return fmi2Error;
+    if (bad_call(inst, fn, ONLY_CS | MODE_STEP_COMPLETE | MODE_STEP_FAILED | MODE_TERMINATED)) return fmi2Error;
     if (null_argument(inst, fn, "value", value, 1)) return fmi2Error;
     if (answered_kind == NO_KIND || kind != answered_kind) {
         log_message(inst, fmi2Discard, "logStatusDiscard", "%s: status kind %d is not provided by this FMU", fn, kind);
@@ -831,14 +850,14 @@ fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2Stri
 
 fmi2Status fmi2EnterEventMode(fmi2Component c) {
     Instance *inst = (Instance *)c;
-    if (bad_call(inst, "fmi2EnterEventMode", MODE_EVENT | MODE_CONTINUOUS)) return fmi2Error;
+    if (bad_call(inst, "fmi2EnterEventMode", ONLY_ME | MODE_EVENT | MODE_CONTINUOUS)) return fmi2Error;
     inst->d.mode = MODE_EVENT;
     return fmi2OK;
 }
 
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo) {
     Instance *inst = (Instance *)c;
-    if (bad_call(inst, "fmi2NewDiscreteStates", MODE_EVENT)) return fmi2Error;
+    if (bad_call(inst, "fmi2NewDiscreteStates", ONLY_ME | MODE_EVENT)) return fmi2Error;
     if (null_argument(inst, "fmi2NewDiscreteStates", "eventInfo", eventInfo, 1)) return fmi2Error;
     eventInfo->newDiscreteStatesNeeded = fmi2False;
     eventInfo->terminateSimulation = fmi2False;
@@ -851,7 +870,7 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo) {
 
 fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
     Instance *inst = (Instance *)c;
-    if (bad_call(inst, "fmi2EnterContinuousTimeMode", MODE_EVENT)) return fmi2Error;
+    if (bad_call(inst, "fmi2EnterContinuousTimeMode", ONLY_ME | MODE_EVENT)) return fmi2Error;
     inst->d.mode = MODE_CONTINUOUS;
     return fmi2OK;
 }
@@ -860,7 +879,7 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStat
                                        fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation) {
     Instance *inst = (Instance *)c;
     (void)noSetFMUStatePriorToCurrentPoint;
-    if (bad_call(inst, "fmi2CompletedIntegratorStep", MODE_CONTINUOUS)) return fmi2Error;
+    if (bad_call(inst, "fmi2CompletedIntegratorStep", ONLY_ME | MODE_CONTINUOUS)) return fmi2Error;
     if (null_argument(inst, "fmi2CompletedIntegratorStep", "enterEventMode", enterEventMode, 1) ||
         null_argument(inst, "fmi2CompletedIntegratorStep", "terminateSimulation", terminateSimulation, 1))
         return fmi2Error;
@@ -871,7 +890,7 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStat
 
 fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
     Instance *inst = (Instance *)c;
-    if (bad_call(inst, "fmi2SetTime", MODE_EVENT | MODE_CONTINUOUS)) return fmi2Error;
+    if (bad_call(inst, "fmi2SetTime", ONLY_ME | MODE_EVENT | MODE_CONTINUOUS)) return fmi2Error;
     if (!isfinite(time)) return fail(inst, "fmi2SetTime: time %g is not finite", time);
     inst->d.time = time;
     invalidate(inst);
@@ -880,7 +899,7 @@ fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
 
 fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
     Instance *inst = (Instance *)c;
-    if (bad_call(inst, "fmi2SetContinuousStates", MODE_CONTINUOUS)) return fmi2Error;
+    if (bad_call(inst, "fmi2SetContinuousStates", ONLY_ME | MODE_CONTINUOUS)) return fmi2Error;
     if (nx != NX) return fail(inst, "fmi2SetContinuousStates: nx = %zu, this FMU has %d states", nx, NX);
     if (null_argument(inst, "fmi2SetContinuousStates", "x", x, nx)) return fmi2Error;
     for (size_t i = 0; i < nx; i++)
@@ -893,8 +912,7 @@ fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n
 
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
     Instance *inst = (Instance *)c;
-    if (bad_call(inst, "fmi2GetDerivatives", MODE_INIT | MODE_EVENT | MODE_CONTINUOUS | MODE_TERMINATED | MODE_ERROR))
-        return fmi2Error;
+    if (bad_call(inst, "fmi2GetDerivatives", ONLY_ME | MASK_ME_GET)) return fmi2Error;
     if (nx != NX) return fail(inst, "fmi2GetDerivatives: nx = %zu, this FMU has %d states", nx, NX);
     if (null_argument(inst, "fmi2GetDerivatives", "derivatives", derivatives, nx)) return fmi2Error;
     if (update_derivatives(inst) != fmi2OK) return fmi2Error;
@@ -905,16 +923,14 @@ fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
     Instance *inst = (Instance *)c;
     (void)eventIndicators;
-    if (bad_call(inst, "fmi2GetEventIndicators", MODE_INIT | MODE_EVENT | MODE_CONTINUOUS | MODE_TERMINATED | MODE_ERROR))
-        return fmi2Error;
+    if (bad_call(inst, "fmi2GetEventIndicators", ONLY_ME | MASK_ME_GET)) return fmi2Error;
     if (ni != 0) return fail(inst, "fmi2GetEventIndicators: ni = %zu, this FMU has no event indicators", ni);
     return fmi2OK;
 }
 
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
     Instance *inst = (Instance *)c;
-    if (bad_call(inst, "fmi2GetContinuousStates", MODE_INIT | MODE_EVENT | MODE_CONTINUOUS | MODE_TERMINATED | MODE_ERROR))
-        return fmi2Error;
+    if (bad_call(inst, "fmi2GetContinuousStates", ONLY_ME | MASK_ME_GET)) return fmi2Error;
     if (nx != NX) return fail(inst, "fmi2GetContinuousStates: nx = %zu, this FMU has %d states", nx, NX);
     if (null_argument(inst, "fmi2GetContinuousStates", "x", x, nx)) return fmi2Error;
     memcpy(x, inst->d.x, nx * sizeof(double));
@@ -924,7 +940,7 @@ fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
     Instance *inst = (Instance *)c;
     if (bad_call(inst, "fmi2GetNominalsOfContinuousStates",
-                 MODE_INSTANTIATED | MODE_INIT | MODE_EVENT | MODE_CONTINUOUS | MODE_TERMINATED | MODE_ERROR))
+                 ONLY_ME | MODE_INSTANTIATED | MASK_ME_GET))
         return fmi2Error;
     if (nx != NX) return fail(inst, "fmi2GetNominalsOfContinuousStates: nx = %zu, this FMU has %d states", nx, NX);
     if (null_argument(inst, "fmi2GetNominalsOfContinuousStates", "x_nominal", x_nominal, nx)) return fmi2Error;

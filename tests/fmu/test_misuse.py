@@ -247,7 +247,7 @@ def _model_exchange(plant):
         (lambda me, x: me.getEventIndicators(_double_p(x), 1), "has no event indicators"),
         (
             lambda me, x: raw_call(me, "fmi2DoStep", _DO_STEP, me.component, 0.0, 0.01, 1),
-            "fmi2DoStep is not allowed in continuous-time mode",
+            "fmi2DoStep is not a function of a model-exchange instance",
         ),
     ],
 )
@@ -256,6 +256,27 @@ def test_bad_model_exchange_calls_are_refused(plant, call, fragment):
     x = np.zeros(8)
     expect_error(lambda: call(me, x), me.message_log, fragment)
     me.freeInstance()
+
+
+def test_model_exchange_functions_are_refused_by_a_co_simulation_instance(plant):
+    s = plant.instantiate()
+    s.setupExperiment()
+    s.enterInitializationMode()  # a mode both interfaces have
+    dx = np.zeros(4)
+    expect_error(
+        lambda: raw_call(
+            s,
+            "fmi2GetDerivatives",
+            [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t],
+            s.component,
+            dx.ctypes.data,
+            4,
+        ),
+        s.message_log,
+        "fmi2GetDerivatives is not a function of a co-simulation instance",
+    )
+    assert not dx.any()
+    s.freeInstance()
 
 
 def test_non_finite_continuous_states_are_refused_and_change_nothing(plant):
