@@ -246,28 +246,45 @@ static int jac(void *ctx, double t, const double *x, double *dfdx, double *dfdt)
     return call((Instance *)ctx, model_ode_jacobian, t, x, dfdx, dfdt);
 }
 
-static fmi2Status update_calculated(Instance *inst) {
+/* Index of the first non-finite value, or -1. */
+static int first_non_finite(const double *v, int n) {
+    for (int i = 0; i < n; i++)
+        if (!isfinite(v[i])) return i;
+    return -1;
+}
+
+/* The evaluations below cache their results; fn names the FMI function that needed them, for the message. */
+static fmi2Status update_calculated(Instance *inst, const char *fn) {
     if (inst->pc_valid) return fmi2OK;
     inst->arg[0] = inst->d.p;
     inst->res[0] = inst->pc;
-    if (model_calculated_parameters(inst->arg, inst->res, inst->iw, inst->w, 0) != 0 || !ros_all_finite(inst->pc, NPC))
-        return fail(inst, "the calculated parameters are not finite; check the parameter values");
+    const int rc = model_calculated_parameters(inst->arg, inst->res, inst->iw, inst->w, 0);
+    const int bad = rc != 0 ? 0 : first_non_finite(inst->pc, NPC);
+    if (rc != 0 || bad >= 0)
+        return fail(inst, "%s: the calculated parameter '%s' is not finite; check the parameter values", fn,
+                    VARIABLE_NAMES[VR_PC + bad]);
     inst->pc_valid = 1;
     return fmi2OK;
 }
 
-static fmi2Status update_derivatives(Instance *inst) {
+static fmi2Status update_derivatives(Instance *inst, const char *fn) {
     if (inst->xdot_valid) return fmi2OK;
-    if (rhs(inst, inst->d.time, inst->d.x, inst->xdot) != 0 || !ros_all_finite(inst->xdot, NX))
-        return fail(inst, "the state derivatives are not finite at t = %.17g", inst->d.time);
+    const int rc = rhs(inst, inst->d.time, inst->d.x, inst->xdot);
+    const int bad = rc != 0 ? 0 : first_non_finite(inst->xdot, NX);
+    if (rc != 0 || bad >= 0)
+        return fail(inst, "%s: '%s' is not finite at t = %.17g; check the parameters, states and inputs", fn,
+                    VARIABLE_NAMES[VR_DX + bad], inst->d.time);
     inst->xdot_valid = 1;
     return fmi2OK;
 }
 
-static fmi2Status update_algebraics(Instance *inst) {
+static fmi2Status update_algebraics(Instance *inst, const char *fn) {
     if (inst->z_valid) return fmi2OK;
-    if (call(inst, model_algebraic, inst->d.time, inst->d.x, inst->z, NULL) != 0 || !ros_all_finite(inst->z, NZ))
-        return fail(inst, "the algebraic variables are not finite at t = %.17g", inst->d.time);
+    const int rc = call(inst, model_algebraic, inst->d.time, inst->d.x, inst->z, NULL);
+    const int bad = rc != 0 ? 0 : first_non_finite(inst->z, NZ);
+    if (rc != 0 || bad >= 0)
+        return fail(inst, "%s: '%s' is not finite at t = %.17g; check the parameters, states and inputs", fn,
+                    VARIABLE_NAMES[VR_Z + bad], inst->d.time);
     inst->z_valid = 1;
     return fmi2OK;
 }
@@ -413,7 +430,9 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     Instance *inst = (Instance *)c;
     if (bad_call(inst, "fmi2ExitInitializationMode", MODE_INIT)) return fmi2Error;
-    if (update_calculated(inst) != fmi2OK || update_derivatives(inst) != fmi2OK) return fmi2Error;
+    if (update_calculated(inst, "fmi2ExitInitializationMode") != fmi2OK ||
+        update_derivatives(inst, "fmi2ExitInitializationMode") != fmi2OK)
+        return fmi2Error;
     inst->d.mode = inst->type == fmi2ModelExchange ? MODE_EVENT : MODE_STEP_COMPLETE;
     return fmi2OK;
 }
@@ -447,15 +466,15 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
         const fmi2ValueReference r = vr[i];
         if (r < VR_DX) value[i] = inst->d.x[r - VR_X];
         else if (r < VR_U) {
-            if (update_derivatives(inst) != fmi2OK) return fmi2Error;
+            if (update_derivatives(inst, "fmi2GetReal") != fmi2OK) return fmi2Error;
             value[i] = inst->xdot[r - VR_DX];
         } else if (r < VR_P) value[i] = inst->d.u[r - VR_U];
         else if (r < VR_PC) value[i] = inst->d.p[r - VR_P];
         else if (r < VR_Z) {
-            if (update_calculated(inst) != fmi2OK) return fmi2Error;
+            if (update_calculated(inst, "fmi2GetReal") != fmi2OK) return fmi2Error;
             value[i] = inst->pc[r - VR_PC];
         } else if (r < VR_END) {
-            if (update_algebraics(inst) != fmi2OK) return fmi2Error;
+            if (update_algebraics(inst, "fmi2GetReal") != fmi2OK) return fmi2Error;
             value[i] = inst->z[r - VR_Z];
         } else
             return fail(inst, "fmi2GetReal: unknown value reference %u (this FMU has %d)", r, VR_END);
@@ -915,7 +934,7 @@ fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx
     if (bad_call(inst, "fmi2GetDerivatives", ONLY_ME | MASK_ME_GET)) return fmi2Error;
     if (nx != NX) return fail(inst, "fmi2GetDerivatives: nx = %zu, this FMU has %d states", nx, NX);
     if (null_argument(inst, "fmi2GetDerivatives", "derivatives", derivatives, nx)) return fmi2Error;
-    if (update_derivatives(inst) != fmi2OK) return fmi2Error;
+    if (update_derivatives(inst, "fmi2GetDerivatives") != fmi2OK) return fmi2Error;
     memcpy(derivatives, inst->xdot, nx * sizeof(double));
     return fmi2OK;
 }
