@@ -7,13 +7,14 @@
  * returns fmi2Error (or fmi2Discard for a co-simulation step the solver could not complete); no call
  * aborts or leaves the instance half-updated.
  *
- * Process-wide state: exactly one, the registry of live instances (a linked list and its lock). Every
+ * Process-wide state: exactly one, the registry of live instances (a small hash table and its lock). Every
  * function looks its instance up there before touching it, so a NULL, freed or foreign pointer is refused
  * without being dereferenced. The registry holds pointers only; no instance reads another one's data, so
  * instances cannot influence each other's results. FMU states are owned by the instance that created
  * them and kept in a per-instance list for the same reason. */
 #include <math.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -106,13 +107,23 @@ typedef struct Instance {
 /* ------------------------------------------------------------------------------------------------ */
 /* the registry of live instances (the only process-wide state)                                      */
 
+/* Live instances hashed by address into buckets of linked lists, so that a lookup stays a few
+ * comparisons however many instances a process holds (a single list made every call O(instances)). */
+#define REGISTRY_BITS 8
 static RegistryLock registry_lock = REGISTRY_LOCK_INIT;
-static Instance *registry_head = NULL;
+static Instance *registry[1 << REGISTRY_BITS];
+
+static Instance **registry_bucket(const void *c) {
+    /* Fibonacci hashing of the address; the low bits are alignment and carry no information */
+    const uint64_t h = ((uint64_t)(uintptr_t)c >> 4) * UINT64_C(0x9E3779B97F4A7C15);
+    return &registry[h >> (64 - REGISTRY_BITS)];
+}
 
 static void registry_add(Instance *inst) {
     registry_lock_acquire(&registry_lock);
-    inst->next_live = registry_head;
-    registry_head = inst;
+    Instance **bucket = registry_bucket(inst);
+    inst->next_live = *bucket;
+    *bucket = inst;
     registry_lock_release(&registry_lock);
 }
 
@@ -120,7 +131,7 @@ static void registry_add(Instance *inst) {
 static int registry_contains(const void *c) {
     int found = 0;
     registry_lock_acquire(&registry_lock);
-    for (const Instance *i = registry_head; i != NULL && !found; i = i->next_live) found = (const void *)i == c;
+    for (const Instance *i = *registry_bucket(c); i != NULL && !found; i = i->next_live) found = (const void *)i == c;
     registry_lock_release(&registry_lock);
     return found;
 }
@@ -129,7 +140,7 @@ static int registry_contains(const void *c) {
 static int registry_remove(const void *c) {
     int found = 0;
     registry_lock_acquire(&registry_lock);
-    for (Instance **link = &registry_head; *link != NULL; link = &(*link)->next_live)
+    for (Instance **link = registry_bucket(c); *link != NULL; link = &(*link)->next_live)
         if ((const void *)*link == c) {
             *link = (*link)->next_live;
             found = 1;
