@@ -326,6 +326,20 @@ static void *allocate(const fmi2CallbackFunctions *cb, size_t n, size_t size) {
     return cb->allocateMemory(n > 0 ? n : 1, size);
 }
 
+/* fmi2Instantiate's refusal: there is no instance yet, so the message goes to the importer's logger. */
+static fmi2Component instantiate_refused(const fmi2CallbackFunctions *functions, const char *name,
+                                         const char *fmt, ...) {
+    if (functions->logger != NULL) {
+        char buffer[1024];
+        va_list args;
+        va_start(args, fmt);
+        vsnprintf(buffer, sizeof buffer, fmt, args);
+        va_end(args);
+        functions->logger(functions->componentEnvironment, name, fmi2Error, "logStatusError", "%s", buffer);
+    }
+    return NULL;
+}
+
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
@@ -333,21 +347,13 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     (void)visible;
     if (functions == NULL || functions->allocateMemory == NULL || functions->freeMemory == NULL) return NULL;
     const char *name = instanceName ? instanceName : "";
-    if (fmuGUID == NULL || strcmp(fmuGUID, MODEL_GUID) != 0) {
-        if (functions->logger)
-            functions->logger(functions->componentEnvironment, name, fmi2Error, "logStatusError",
-                              "fmi2Instantiate: GUID %s does not match this FMU's GUID %s",
-                              fmuGUID ? fmuGUID : "(null)", MODEL_GUID);
-        return NULL;
-    }
-    if (fmuType != fmi2ModelExchange && fmuType != fmi2CoSimulation) {
-        if (functions->logger)
-            functions->logger(functions->componentEnvironment, name, fmi2Error, "logStatusError",
-                              "fmi2Instantiate: unknown fmuType %d", (int)fmuType);
-        return NULL;
-    }
+    if (fmuGUID == NULL || strcmp(fmuGUID, MODEL_GUID) != 0)
+        return instantiate_refused(functions, name, "fmi2Instantiate: GUID %s does not match this FMU's GUID %s",
+                                   fmuGUID ? fmuGUID : "(null)", MODEL_GUID);
+    if (fmuType != fmi2ModelExchange && fmuType != fmi2CoSimulation)
+        return instantiate_refused(functions, name, "fmi2Instantiate: unknown fmuType %d", (int)fmuType);
     Instance *inst = allocate(functions, 1, sizeof(Instance));
-    if (inst == NULL) return NULL;
+    if (inst == NULL) return instantiate_refused(functions, name, "fmi2Instantiate: out of memory");
     memset(inst, 0, sizeof *inst);
     inst->cb = *functions;
     inst->type = fmuType;
@@ -364,7 +370,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         for (size_t i = 0; i < sizeof blocks / sizeof blocks[0]; i++)
             if (blocks[i]) functions->freeMemory(blocks[i]);
         functions->freeMemory(inst);
-        return NULL;
+        return instantiate_refused(functions, name, "fmi2Instantiate: out of memory");
     }
     strcpy(inst->name, name);
     memcpy(inst->d.magic, STATE_MAGIC, 8);
@@ -574,8 +580,8 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 #define MODES_CS \
     (MODE_INSTANTIATED | MODE_INIT | MODE_STEP_COMPLETE | MODE_STEP_FAILED | MODE_TERMINATED | MODE_ERROR)
 
-/* fmi2Error (logged) for a state that cannot be restored into inst, else fmi2OK. Serialized bytes may come from any
- * file, so everything the integrator and the model rely on is checked, as fmi2SetReal would. */
+/* fmi2Error (logged) for a state that cannot be restored into inst, else fmi2OK. Serialized bytes may come
+ * from any file, so everything the integrator and the model rely on is checked, as fmi2SetReal would. */
 static fmi2Status check_state(Instance *inst, const char *fn, const ModelData *s) {
     const int modes = inst->type == fmi2ModelExchange ? MODES_ME : MODES_CS;
     if (memcmp(s->magic, STATE_MAGIC, 8) != 0)
@@ -584,7 +590,7 @@ static fmi2Status check_state(Instance *inst, const char *fn, const ModelData *s
         return fail(inst, "%s: the state was saved by an FMU with another GUID (this one is %s)", fn, MODEL_GUID);
     if (!(s->mode > 0 && (s->mode & (s->mode - 1)) == 0 && (s->mode & modes)))
         return fail(inst, "%s: the state's mode %d is not one of a %s instance", fn, s->mode,
-                    inst->type == fmi2ModelExchange ? "model-exchange" : "co-simulation");
+                    interface_name(inst->type));
     if (!isfinite(s->time) || !(s->rtol > 0.0 && s->rtol < 1.0) || !(s->h_next >= 0.0 && isfinite(s->h_next)))
         return fail(inst, "%s: the state's time %g, tolerance %g or step %g is invalid", fn, s->time, s->rtol,
                     s->h_next);

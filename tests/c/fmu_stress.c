@@ -9,8 +9,9 @@
  * Every cycle instantiates, sets parameters, steps, gets, sets, serializes and deserializes FMU states
  * (bit-exact replay, also in a second instance), triggers errors and checks each is refused with a logged
  * message, calls functions with foreign and freed pointers, and frees everything. The allocation callbacks
- * count live blocks: each cycle must end with none. Then two instances step in two threads and must give
- * the results of the same runs done one after the other.
+ * count live blocks: each cycle must end with none. Then every allocation of fmi2Instantiate, fmi2GetFMUstate
+ * and fmi2DeSerializeFMUstate is made to fail in turn (refused, nothing leaked), and two instances step in
+ * two threads and must give the results of the same runs done one after the other.
  *
  * Exit status: 0 when every check passed, 1 at the first failed check (with a message), 2 on usage errors. */
 #include <math.h>
@@ -29,6 +30,7 @@
 static pthread_mutex_t lock = PTHREAD_MUTEX_INITIALIZER;
 static char last_message[1024];
 static long n_messages, live_blocks;
+static long fail_in = -1; /* when >= 0: the allocation after this many more fails (out-of-memory faults) */
 
 static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
                    fmi2String message, ...) {
@@ -43,6 +45,11 @@ static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status sta
 }
 
 static void *counting_calloc(size_t n, size_t size) {
+    pthread_mutex_lock(&lock);
+    const int refuse = fail_in == 0;
+    if (fail_in >= 0) fail_in--;
+    pthread_mutex_unlock(&lock);
+    if (refuse) return NULL;
     void *p = calloc(n, size);
     if (p != NULL) {
         pthread_mutex_lock(&lock);
@@ -300,6 +307,40 @@ static void one_cycle(long cycle, long n_steps) {
     calls_without_a_live_instance(NULL);
 }
 
+/* Every allocation the FMU makes can fail: each failure is refused with "out of memory" and leaks nothing. */
+static void allocation_failures(void) {
+    for (long k = 0;; k++) {
+        fail_in = k;
+        long before = n_messages;
+        fmi2Component c = fmi2Instantiate("oom", fmi2CoSimulation, MODEL_GUID, "", &callbacks, fmi2False, fmi2False);
+        const int failed_here = fail_in < 0;
+        fail_in = -1;
+        if (c != NULL) {
+            if (failed_here) failed("fmi2Instantiate succeeded although allocation %ld failed", k);
+            fmi2FMUstate state = NULL;
+            fail_in = 0;
+            EXPECT(fmi2GetFMUstate(c, &state), fmi2Error, "out of memory");
+            CHECK_OK(fmi2Reset(c));
+            CHECK_OK(fmi2GetFMUstate(c, &state));
+            size_t size = 0;
+            CHECK_OK(fmi2SerializedFMUstateSize(c, state, &size));
+            fmi2Byte *bytes = malloc(size);
+            if (bytes == NULL) failed("out of memory");
+            CHECK_OK(fmi2SerializeFMUstate(c, state, bytes, size));
+            fmi2FMUstate copy = NULL;
+            fail_in = 0;
+            EXPECT(fmi2DeSerializeFMUstate(c, bytes, size, &copy), fmi2Error, "out of memory");
+            fail_in = -1;
+            free(bytes);
+            fmi2FreeInstance(c);
+            break; /* k allocations are all fmi2Instantiate makes */
+        }
+        expect(fmi2Error, fmi2Error, before, "out of memory", "fmi2Instantiate with a failing allocation");
+        if (live_blocks != 0) failed("a failed fmi2Instantiate left %ld blocks allocated", live_blocks);
+    }
+    if (live_blocks != 0) failed("%ld blocks still allocated after the allocation failures", live_blocks);
+}
+
 /* ------------------------------------------------------------------------------------------------ */
 /* two instances in two threads                                                                      */
 
@@ -343,6 +384,7 @@ int main(int argc, char **argv) {
     in_vr[0] = vr_of("motor_v_cw");
     in_vr[1] = vr_of("motor_v_ccw");
     for (long cycle = 0; cycle < cycles; cycle++) one_cycle(cycle, steps);
+    allocation_failures();
     threads_do_not_influence_each_other(steps);
     if (live_blocks != 0) failed("%ld blocks allocated by the FMU are still live at the end", live_blocks);
     printf("fmu_stress: %ld cycles of %ld steps, %ld refused calls logged, all checks passed\n", cycles, steps,
