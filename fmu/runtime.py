@@ -97,14 +97,26 @@ class MessageLog:
         return ""
 
 
+class FmuError(ValueError):
+    """A file that cannot be loaded as an FMU, or an FMU that cannot be instantiated."""
+
+
 class LoadedFmu:
     """An FMU extracted once; instances are created from it on demand."""
 
     def __init__(self, path: Path):
         self.path = Path(path)
-        self.description = read_model_description(str(self.path))
+        if not self.path.is_file():
+            raise FileNotFoundError(f"FMU {self.path} does not exist")
         self._dir = tempfile.mkdtemp(prefix=f"{self.path.stem}-")
-        extract(str(self.path), self._dir)
+        # removed by close(), or when the object is collected or the interpreter exits
+        self._cleanup = weakref.finalize(self, shutil.rmtree, self._dir, ignore_errors=True)
+        try:
+            self.description = read_model_description(str(self.path))
+            extract(str(self.path), self._dir)
+        except Exception as exc:  # fmpy reports a damaged archive or description with plain Exceptions
+            self.close()
+            raise FmuError(f"{self.path} is not a usable FMU: {type(exc).__name__}: {exc}") from exc
         self.variables = {v.name: v for v in self.description.modelVariables}
         self.vr = {name: v.valueReference for name, v in self.variables.items()}
 
@@ -128,21 +140,32 @@ class LoadedFmu:
         logging_on: bool = False,
     ):
         """A new FMU2Slave or FMU2Model instance; `log` collects its messages."""
-        cls = FMU2Slave if kind == "CoSimulation" else FMU2Model
-        identifier = (
+        interfaces = {"CoSimulation": FMU2Slave, "ModelExchange": FMU2Model}
+        if kind not in interfaces:
+            raise ValueError(f"unknown FMU interface {kind!r}; expected one of {list(interfaces)}")
+        interface = (
             self.description.coSimulation if kind == "CoSimulation" else self.description.modelExchange
-        ).modelIdentifier
-        instance = cls(
-            guid=self.guid, unzipDirectory=self._dir, modelIdentifier=identifier, instanceName=name
         )
+        if interface is None:
+            raise FmuError(f"{self.path} does not implement {kind}")
         log = log if log is not None else MessageLog()
-        instance.instantiate(callbacks=log.callbacks, loggingOn=logging_on)
+        try:
+            instance = interfaces[kind](
+                guid=self.guid,
+                unzipDirectory=self._dir,
+                modelIdentifier=interface.modelIdentifier,
+                instanceName=name,
+            )
+            instance.instantiate(callbacks=log.callbacks, loggingOn=logging_on)
+        except Exception as exc:  # fmpy raises plain Exceptions for a missing binary or a refused instance
+            reason = log.last("ERROR") or f"{type(exc).__name__}: {exc}"
+            raise FmuError(f"{self.path}: cannot instantiate {kind} instance {name!r}: {reason}") from exc
         instance.message_log = log
         return instance
 
     def close(self) -> None:
         """Remove the extracted files (instances must be freed first)."""
-        shutil.rmtree(self._dir, ignore_errors=True)
+        self._cleanup()
 
     def __enter__(self) -> LoadedFmu:
         return self

@@ -72,6 +72,17 @@ def test_a_missing_fmu_is_reported_with_how_to_build_it(workdir, capsys, command
     assert not (workdir / "run").exists()
 
 
+@pytest.mark.parametrize("command", sorted(COMMANDS))
+def test_a_damaged_fmu_anywhere_is_refused_naming_it(plant_fmu, workdir, capsys, command):
+    damaged = workdir / "elsewhere" / "damaged.fmu"
+    damaged.parent.mkdir()
+    damaged.write_bytes(plant_fmu.read_bytes()[:10000])  # e.g. a copy cut short
+    assert main(COMMANDS[command] + ["--fmu", str(damaged)]) == 2
+    assert f"{damaged} is not a usable FMU" in capsys.readouterr().err
+    run = workdir / "run"
+    assert not run.exists() or not any(run.iterdir())  # optimize creates the directory first, nothing in it
+
+
 def test_a_fresh_fmu_on_the_default_path_is_used(plant_fmu, workdir):
     (workdir / DEFAULT_FMU).parent.mkdir(parents=True)
     shutil.copyfile(plant_fmu, workdir / DEFAULT_FMU)

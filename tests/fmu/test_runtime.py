@@ -1,0 +1,78 @@
+"""fmu.runtime: damaged or mismatched FMU files are refused naming the file; logs and extracted files do
+not outlive their owners."""
+
+from __future__ import annotations
+
+import gc
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from fmu import runtime
+from fmu.runtime import FmuError, LoadedFmu
+
+
+def _rewrite(fmu: Path, target: Path, keep=lambda name: True, change=lambda name, data: data) -> Path:
+    with zipfile.ZipFile(fmu) as source, zipfile.ZipFile(target, "w") as copy:
+        for item in source.infolist():
+            if keep(item.filename):
+                copy.writestr(item, change(item.filename, source.read(item)))
+    return target
+
+
+def test_damaged_fmu_files_are_refused_naming_them(plant_fmu, tmp_path):
+    truncated = tmp_path / "truncated.fmu"
+    truncated.write_bytes(plant_fmu.read_bytes()[:5000])
+    no_description = _rewrite(plant_fmu, tmp_path / "nodesc.fmu", keep=lambda n: n != "modelDescription.xml")
+    garbled = _rewrite(
+        plant_fmu,
+        tmp_path / "garbled.fmu",
+        change=lambda n, d: d[: len(d) // 2] if n == "modelDescription.xml" else d,
+    )
+    for path in (truncated, no_description, garbled):
+        with pytest.raises(FmuError, match=f"{path} is not a usable FMU"):
+            LoadedFmu(path)
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        LoadedFmu(tmp_path / "absent.fmu")
+
+
+def test_an_fmu_without_its_binary_cannot_be_instantiated(plant_fmu, tmp_path):
+    path = _rewrite(plant_fmu, tmp_path / "nobinary.fmu", keep=lambda n: not n.startswith("binaries/"))
+    with LoadedFmu(path) as fmu, pytest.raises(FmuError, match="cannot instantiate CoSimulation instance"):
+        fmu.instantiate()
+
+
+def test_a_description_from_another_build_is_refused_by_the_binary(plant_fmu, tmp_path):
+    with zipfile.ZipFile(plant_fmu) as archive:
+        guid = archive.read("modelDescription.xml").decode().split('guid="')[1].split('"')[0]
+    other = "{" + "0" * 8 + guid[9:]
+    path = _rewrite(
+        plant_fmu,
+        tmp_path / "other.fmu",
+        change=lambda n, d: d.replace(guid.encode(), other.encode()) if n == "modelDescription.xml" else d,
+    )
+    with LoadedFmu(path) as fmu, pytest.raises(FmuError, match="does not match this FMU's GUID"):
+        fmu.instantiate()
+
+
+def test_unknown_interfaces_are_refused(plant):
+    with pytest.raises(ValueError, match="unknown FMU interface 'Cosim'"):
+        plant.instantiate("Cosim")
+
+
+def test_logs_and_extracted_files_do_not_outlive_their_owners(plant_fmu):
+    gc.collect()
+    logs = len(runtime._LOGS)
+    fmu = LoadedFmu(plant_fmu)
+    s = fmu.instantiate()
+    s.fmi2FreeInstance(s.component)
+    assert len(runtime._LOGS) == logs + 1
+    del s
+    gc.collect()
+    assert len(runtime._LOGS) == logs
+    directory = Path(fmu._dir)
+    assert directory.is_dir()
+    del fmu
+    gc.collect()
+    assert not directory.exists()
