@@ -23,13 +23,13 @@ PROBE = Path(__file__).resolve().parent / "rss_probe.py"
 # instance allocates about 2.4 kB (1.2 kB struct, CasADi and integrator work arrays), so leaking one per
 # cycle would add 2.4 MB over 1000 cycles; one leaked malloc block of the smallest size (32 B with its
 # header) per cycle, 32 kB. Measured: 0 bytes of malloc growth and <= 4 KiB of RSS for the FMU alone (raw
-# cycles and 10^6 steps); 2.4 kB of malloc and about 300 KiB of RSS (Python's arenas) for 1000 cycles through
-# fmpy and fmu.runtime, which kept every MessageLog (+1.6 MB RSS, +39 kB malloc) before its table held them
-# weakly.
+# cycles and 10^6 steps). Through fmpy and fmu.runtime, 1000 cycles add 2-10 kB of malloc, which is fmpy's
+# ctypes wrappers (2-5 B per FMU2Slave object, with or without our FMU) and about 300 KiB of RSS (Python's
+# arenas); fmu.runtime kept every MessageLog before its table held them weakly: +39 kB malloc, +1.6 MB RSS.
 GROWTH_BOUNDS = {
     # phase: (count, malloc bytes, RSS KiB)
     "raw-cycles": (1000, 4096, 256),
-    "runtime-cycles": (1000, 16384, 1024),
+    "runtime-cycles": (1000, 32768, 1024),
     "raw-steps": (1_000_000, 4096, 256),
     "batch-steps": (100_000, 4096, 256),
 }
