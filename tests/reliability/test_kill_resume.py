@@ -2,8 +2,9 @@
 resuming loses at most the epoch in progress of the stage being run, never leaves an unreadable result or
 checkpoint under its final name, and ends with exactly the uninterrupted run's results.
 
-tests/optimize kills one run after a fixed epoch; here the kill times are drawn over the whole run (start-up,
-either stage, the stage boundary, the final writes), several times in a row on the same directory."""
+tests/optimize kills one run after a fixed epoch; here up to six kills in a row on the same directory, each at
+a random moment (fixed seed) of the work that remains, counted from the run's first epoch: they land in
+the first epoch, in the middle of either stage, between the stages, during checkpoint writes."""
 
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ from pipeline.pso import load_checkpoint
 REPO = Path(__file__).resolve().parents[2]
 INSTRUMENTED = Path(__file__).resolve().parent / "instrumented.py"
 PARTICLES, EPOCHS = 4, 10
-KILLS = 5
+KILLS = 6
 KILL_SEED = 20251213  # the kill times are random but the same on every run of the test
 
 EXPERIMENT = """
@@ -104,14 +105,16 @@ def assert_outputs_readable(out: Path) -> None:
             assert path.read_text().endswith("\n"), path
 
 
-def _lines(path: Path) -> int:
-    return len(path.read_text().splitlines()) if path.exists() else 0
+def _epoch_lines(path: Path) -> int:
+    if not path.exists():
+        return 0
+    return sum(1 for line in path.read_text().splitlines() if line.endswith(f" {PARTICLES}"))
 
 
 def run(cmd: list[str], calls: Path, kill_after: float | None = None) -> tuple[bool, float, float]:
     """Run cmd in its own process group. With kill_after, SIGKILL the group that many seconds after the run
-    started its first evaluation (so that kills land in the work, not in the imports).
-    Returns (finished, seconds to the first evaluation, total seconds)."""
+    started its first epoch (so that kills land in the optimization, not in the imports and the start-up of
+    the workers). Returns (finished, seconds to the first epoch, total seconds)."""
     started = time.monotonic()
     proc = subprocess.Popen(
         cmd,
@@ -121,9 +124,9 @@ def run(cmd: list[str], calls: Path, kill_after: float | None = None) -> tuple[b
         stderr=subprocess.PIPE,
         start_new_session=True,
     )
-    lines = _lines(calls)
-    while proc.poll() is None and _lines(calls) == lines:
-        time.sleep(0.005)
+    epochs = _epoch_lines(calls)
+    while proc.poll() is None and _epoch_lines(calls) == epochs:
+        time.sleep(0.002)
     first = time.monotonic() - started
     if kill_after is not None and proc.poll() is None:
         try:
@@ -137,13 +140,13 @@ def run(cmd: list[str], calls: Path, kill_after: float | None = None) -> tuple[b
     return True, first, time.monotonic() - started
 
 
-@pytest.mark.slow  # 40-60 s: a reference run and up to six interrupted or resumed runs of about 8 s
+@pytest.mark.slow  # 10-25 s: a reference run of about 4 s and up to seven interrupted or resumed runs
 def test_random_kills_lose_at_most_the_epoch_in_progress_and_resume_to_the_same_result(
     plant_fmu, profile, tmp_path
 ):
     reference, reference_calls = tmp_path / "reference", tmp_path / "ref_calls"
     _, first, total = run(command(profile, plant_fmu, reference, reference_calls, False), reference_calls)
-    working = total - first  # seconds from the first evaluation to the end
+    working = total - first  # seconds from the first epoch to the end
 
     out, calls = tmp_path / "killed", tmp_path / "calls"
     rng = np.random.default_rng(KILL_SEED)
@@ -151,7 +154,9 @@ def test_random_kills_lose_at_most_the_epoch_in_progress_and_resume_to_the_same_
     kills: list[str] = []  # what each kill interrupted, for the failure messages
     for attempt in range(KILLS):
         before_done, before_started = epochs_done(out), epochs_started(calls)
-        delay = rng.uniform(0.0, 1.0) * working
+        # a random moment of the work still to do, so that the kills spread over both stages
+        remaining = 1.0 - sum(before_done[stage] + 1 for stage in STAGES) / (len(STAGES) * (EPOCHS + 1))
+        delay = rng.uniform(0.0, 1.0) * working * remaining
         finished, _, _ = run(command(profile, plant_fmu, out, calls, resume=attempt > 0), calls, delay)
         if finished:
             break
