@@ -5,10 +5,16 @@
  * Value references are contiguous ranges: states, state derivatives, inputs, parameters, calculated
  * parameters, algebraic variables (outputs and locals). Every error is reported through the logger and
  * returns fmi2Error (or fmi2Discard for a co-simulation step the solver could not complete); no call
- * aborts or leaves the instance half-updated. There is no global mutable state. */
-
+ * aborts or leaves the instance half-updated.
+ *
+ * Process-wide state: exactly one, the registry of live instances (a small hash table and its lock). Every
+ * function looks its instance up there before touching it, so a NULL, freed or foreign pointer is refused
+ * without being dereferenced. The registry holds pointers only; no instance reads another one's data, so
+ * instances cannot influence each other's results. FMU states are owned by the instance that created
+ * them and kept in a per-instance list for the same reason. */
 #include <math.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -16,6 +22,21 @@
 #include "model_equations.h"
 #include "model_info.h"
 #include "rosenbrock.h"
+
+#if defined(_WIN32)
+#define WIN32_LEAN_AND_MEAN
+#include <windows.h>
+typedef SRWLOCK RegistryLock;
+#define REGISTRY_LOCK_INIT SRWLOCK_INIT
+#define registry_lock_acquire(l) AcquireSRWLockExclusive(l)
+#define registry_lock_release(l) ReleaseSRWLockExclusive(l)
+#else
+#include <pthread.h>
+typedef pthread_mutex_t RegistryLock;
+#define REGISTRY_LOCK_INIT PTHREAD_MUTEX_INITIALIZER
+#define registry_lock_acquire(l) pthread_mutex_lock(l)
+#define registry_lock_release(l) pthread_mutex_unlock(l)
+#endif
 
 #define LEN(n) ((n) > 0 ? (n) : 1)
 
@@ -37,6 +58,7 @@ typedef enum {
                   MODE_TERMINATED | MODE_ERROR)
 #define MASK_SET (MODE_INSTANTIATED | MODE_INIT | MODE_EVENT | MODE_CONTINUOUS | MODE_STEP_COMPLETE)
 #define MASK_BEFORE_INIT_DONE (MODE_INSTANTIATED | MODE_INIT)
+#define MASK_ME_GET (MODE_INIT | MODE_EVENT | MODE_CONTINUOUS | MODE_TERMINATED | MODE_ERROR)
 
 #define STATE_MAGIC "BALFMUS1"
 
@@ -53,8 +75,16 @@ typedef struct {
     double p[LEN(NP)];
 } ModelData;
 
-typedef struct {
+/* An FMU state handed out by fmi2GetFMUstate/fmi2DeSerializeFMUstate: a node of its instance's list. */
+typedef struct SavedState {
+    struct SavedState *next;
     ModelData d;
+} SavedState;
+
+typedef struct Instance {
+    ModelData d;
+    struct Instance *next_live; /* the registry's link; read and written under the registry lock only */
+    SavedState *states;         /* the FMU states this instance created and has not freed */
     fmi2Type type;
     char *name;
     fmi2CallbackFunctions cb;
@@ -73,6 +103,52 @@ typedef struct {
     casadi_real *w;
     RosWorkspace ros;
 } Instance;
+
+/* ------------------------------------------------------------------------------------------------ */
+/* the registry of live instances (the only process-wide state)                                      */
+
+/* Live instances hashed by address into buckets of linked lists, so that a lookup stays a few
+ * comparisons however many instances a process holds (a single list made every call O(instances)). */
+#define REGISTRY_BITS 8
+static RegistryLock registry_lock = REGISTRY_LOCK_INIT;
+static Instance *registry[1 << REGISTRY_BITS];
+
+static Instance **registry_bucket(const void *c) {
+    /* Fibonacci hashing of the address; the low bits are alignment and carry no information */
+    const uint64_t h = ((uint64_t)(uintptr_t)c >> 4) * UINT64_C(0x9E3779B97F4A7C15);
+    return &registry[h >> (64 - REGISTRY_BITS)];
+}
+
+static void registry_add(Instance *inst) {
+    registry_lock_acquire(&registry_lock);
+    Instance **bucket = registry_bucket(inst);
+    inst->next_live = *bucket;
+    *bucket = inst;
+    registry_lock_release(&registry_lock);
+}
+
+/* 1 when c is a live instance. Only pointer values are compared: c itself is never dereferenced. */
+static int registry_contains(const void *c) {
+    int found = 0;
+    registry_lock_acquire(&registry_lock);
+    for (const Instance *i = *registry_bucket(c); i != NULL && !found; i = i->next_live) found = (const void *)i == c;
+    registry_lock_release(&registry_lock);
+    return found;
+}
+
+/* Unlink c when it is live; 1 when it was. Check and removal are one step, so only one free can win. */
+static int registry_remove(const void *c) {
+    int found = 0;
+    registry_lock_acquire(&registry_lock);
+    for (Instance **link = registry_bucket(c); *link != NULL; link = &(*link)->next_live)
+        if ((const void *)*link == c) {
+            *link = (*link)->next_live;
+            found = 1;
+            break;
+        }
+    registry_lock_release(&registry_lock);
+    return found;
+}
 
 /* ------------------------------------------------------------------------------------------------ */
 /* logging and checks                                                                               */
@@ -117,15 +193,32 @@ static const char *mode_name(int mode) {
     }
 }
 
-/* Returns nonzero (and logs) when the call is not allowed: NULL instance, wrong mode. */
+/* Flags in bad_call's allowed_modes for the functions of one interface only. */
+#define ONLY_ME (1 << 16)
+#define ONLY_CS (1 << 17)
+
+static const char *interface_name(fmi2Type type) {
+    return type == fmi2ModelExchange ? "model-exchange" : "co-simulation";
+}
+
+/* Returns nonzero (and logs) when the call is not allowed: no live instance, wrong mode, or a function of
+ * the other interface. A NULL, freed or foreign pointer has no logger to report to; it gets fmi2Error only.
+ * A refused call puts the instance in the error state (one already there stays). */
 static int bad_call(Instance *inst, const char *function, int allowed_modes) {
-    if (inst == NULL) return 1;
-    if (memcmp(inst->d.magic, STATE_MAGIC, 8) != 0) return 1; /* freed or foreign pointer */
-    if (!(inst->d.mode & allowed_modes)) {
-        if (inst->d.mode != MODE_ERROR)
-            fail(inst, "%s is not allowed in %s", function, mode_name(inst->d.mode));
+    if (!registry_contains(inst)) return 1;
+    const int wrong_interface = ((allowed_modes & ONLY_ME) && inst->type != fmi2ModelExchange) ||
+                                ((allowed_modes & ONLY_CS) && inst->type != fmi2CoSimulation);
+    if (wrong_interface || !(inst->d.mode & allowed_modes)) {
+        char reason[256];
+        if (wrong_interface)
+            snprintf(reason, sizeof reason, "%s is not a function of a %s instance", function,
+                     interface_name(inst->type));
         else
-            LOG_ERROR(inst, "%s is not allowed in %s", function, mode_name(inst->d.mode));
+            snprintf(reason, sizeof reason, "%s is not allowed in %s", function, mode_name(inst->d.mode));
+        if (inst->d.mode != MODE_ERROR)
+            fail(inst, "%s", reason);
+        else
+            LOG_ERROR(inst, "%s", reason);
         return 1;
     }
     log_message(inst, fmi2OK, "logCalls", "%s", function);
@@ -164,28 +257,45 @@ static int jac(void *ctx, double t, const double *x, double *dfdx, double *dfdt)
     return call((Instance *)ctx, model_ode_jacobian, t, x, dfdx, dfdt);
 }
 
-static fmi2Status update_calculated(Instance *inst) {
+/* Index of the first non-finite value, or -1. */
+static int first_non_finite(const double *v, int n) {
+    for (int i = 0; i < n; i++)
+        if (!isfinite(v[i])) return i;
+    return -1;
+}
+
+/* The evaluations below cache their results; fn names the FMI function that needed them, for the message. */
+static fmi2Status update_calculated(Instance *inst, const char *fn) {
     if (inst->pc_valid) return fmi2OK;
     inst->arg[0] = inst->d.p;
     inst->res[0] = inst->pc;
-    if (model_calculated_parameters(inst->arg, inst->res, inst->iw, inst->w, 0) != 0 || !ros_all_finite(inst->pc, NPC))
-        return fail(inst, "the calculated parameters are not finite; check the parameter values");
+    const int rc = model_calculated_parameters(inst->arg, inst->res, inst->iw, inst->w, 0);
+    const int bad = rc != 0 ? 0 : first_non_finite(inst->pc, NPC);
+    if (rc != 0 || bad >= 0)
+        return fail(inst, "%s: the calculated parameter '%s' is not finite; check the parameter values", fn,
+                    VARIABLE_NAMES[VR_PC + bad]);
     inst->pc_valid = 1;
     return fmi2OK;
 }
 
-static fmi2Status update_derivatives(Instance *inst) {
+static fmi2Status update_derivatives(Instance *inst, const char *fn) {
     if (inst->xdot_valid) return fmi2OK;
-    if (rhs(inst, inst->d.time, inst->d.x, inst->xdot) != 0 || !ros_all_finite(inst->xdot, NX))
-        return fail(inst, "the state derivatives are not finite at t = %.17g", inst->d.time);
+    const int rc = rhs(inst, inst->d.time, inst->d.x, inst->xdot);
+    const int bad = rc != 0 ? 0 : first_non_finite(inst->xdot, NX);
+    if (rc != 0 || bad >= 0)
+        return fail(inst, "%s: '%s' is not finite at t = %.17g; check the parameters, states and inputs", fn,
+                    VARIABLE_NAMES[VR_DX + bad], inst->d.time);
     inst->xdot_valid = 1;
     return fmi2OK;
 }
 
-static fmi2Status update_algebraics(Instance *inst) {
+static fmi2Status update_algebraics(Instance *inst, const char *fn) {
     if (inst->z_valid) return fmi2OK;
-    if (call(inst, model_algebraic, inst->d.time, inst->d.x, inst->z, NULL) != 0 || !ros_all_finite(inst->z, NZ))
-        return fail(inst, "the algebraic variables are not finite at t = %.17g", inst->d.time);
+    const int rc = call(inst, model_algebraic, inst->d.time, inst->d.x, inst->z, NULL);
+    const int bad = rc != 0 ? 0 : first_non_finite(inst->z, NZ);
+    if (rc != 0 || bad >= 0)
+        return fail(inst, "%s: '%s' is not finite at t = %.17g; check the parameters, states and inputs", fn,
+                    VARIABLE_NAMES[VR_Z + bad], inst->d.time);
     inst->z_valid = 1;
     return fmi2OK;
 }
@@ -216,6 +326,20 @@ static void *allocate(const fmi2CallbackFunctions *cb, size_t n, size_t size) {
     return cb->allocateMemory(n > 0 ? n : 1, size);
 }
 
+/* fmi2Instantiate's refusal: there is no instance yet, so the message goes to the importer's logger. */
+static fmi2Component instantiate_refused(const fmi2CallbackFunctions *functions, const char *name,
+                                         const char *fmt, ...) {
+    if (functions->logger != NULL) {
+        char buffer[1024];
+        va_list args;
+        va_start(args, fmt);
+        vsnprintf(buffer, sizeof buffer, fmt, args);
+        va_end(args);
+        functions->logger(functions->componentEnvironment, name, fmi2Error, "logStatusError", "%s", buffer);
+    }
+    return NULL;
+}
+
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
@@ -223,21 +347,13 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     (void)visible;
     if (functions == NULL || functions->allocateMemory == NULL || functions->freeMemory == NULL) return NULL;
     const char *name = instanceName ? instanceName : "";
-    if (fmuGUID == NULL || strcmp(fmuGUID, MODEL_GUID) != 0) {
-        if (functions->logger)
-            functions->logger(functions->componentEnvironment, name, fmi2Error, "logStatusError",
-                              "fmi2Instantiate: GUID %s does not match this FMU's GUID %s",
-                              fmuGUID ? fmuGUID : "(null)", MODEL_GUID);
-        return NULL;
-    }
-    if (fmuType != fmi2ModelExchange && fmuType != fmi2CoSimulation) {
-        if (functions->logger)
-            functions->logger(functions->componentEnvironment, name, fmi2Error, "logStatusError",
-                              "fmi2Instantiate: unknown fmuType %d", (int)fmuType);
-        return NULL;
-    }
+    if (fmuGUID == NULL || strcmp(fmuGUID, MODEL_GUID) != 0)
+        return instantiate_refused(functions, name, "fmi2Instantiate: GUID %s does not match this FMU's GUID %s",
+                                   fmuGUID ? fmuGUID : "(null)", MODEL_GUID);
+    if (fmuType != fmi2ModelExchange && fmuType != fmi2CoSimulation)
+        return instantiate_refused(functions, name, "fmi2Instantiate: unknown fmuType %d", (int)fmuType);
     Instance *inst = allocate(functions, 1, sizeof(Instance));
-    if (inst == NULL) return NULL;
+    if (inst == NULL) return instantiate_refused(functions, name, "fmi2Instantiate: out of memory");
     memset(inst, 0, sizeof *inst);
     inst->cb = *functions;
     inst->type = fmuType;
@@ -254,7 +370,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         for (size_t i = 0; i < sizeof blocks / sizeof blocks[0]; i++)
             if (blocks[i]) functions->freeMemory(blocks[i]);
         functions->freeMemory(inst);
-        return NULL;
+        return instantiate_refused(functions, name, "fmi2Instantiate: out of memory");
     }
     strcpy(inst->name, name);
     memcpy(inst->d.magic, STATE_MAGIC, 8);
@@ -262,16 +378,23 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     inst->d.mode = MODE_INSTANTIATED;
     set_start_values(inst);
     update_tolerances(inst);
+    registry_add(inst);
     return inst;
 }
 
 void fmi2FreeInstance(fmi2Component c) {
     Instance *inst = (Instance *)c;
-    if (bad_call(inst, "fmi2FreeInstance", ANY_MODE_BUT_START)) return;
+    if (!registry_remove(inst)) return; /* NULL, already freed or foreign: nothing to free */
+    log_message(inst, fmi2OK, "logCalls", "fmi2FreeInstance");
     fmi2CallbackFreeMemory release = inst->cb.freeMemory;
+    /* FMI 2.0 (2.1.5): freeing an instance frees everything its functions allocated, states included */
+    while (inst->states != NULL) {
+        SavedState *next = inst->states->next;
+        release(inst->states);
+        inst->states = next;
+    }
     void *blocks[] = {inst->name, inst->arg, inst->res, inst->iw, inst->w, inst->ros.work, inst->ros.pivots};
     for (size_t i = 0; i < sizeof blocks / sizeof blocks[0]; i++) release(blocks[i]);
-    memset(inst->d.magic, 0, sizeof inst->d.magic); /* a later call with this pointer is recognised */
     release(inst);
 }
 
@@ -324,7 +447,9 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     Instance *inst = (Instance *)c;
     if (bad_call(inst, "fmi2ExitInitializationMode", MODE_INIT)) return fmi2Error;
-    if (update_calculated(inst) != fmi2OK || update_derivatives(inst) != fmi2OK) return fmi2Error;
+    if (update_calculated(inst, "fmi2ExitInitializationMode") != fmi2OK ||
+        update_derivatives(inst, "fmi2ExitInitializationMode") != fmi2OK)
+        return fmi2Error;
     inst->d.mode = inst->type == fmi2ModelExchange ? MODE_EVENT : MODE_STEP_COMPLETE;
     return fmi2OK;
 }
@@ -358,15 +483,15 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
         const fmi2ValueReference r = vr[i];
         if (r < VR_DX) value[i] = inst->d.x[r - VR_X];
         else if (r < VR_U) {
-            if (update_derivatives(inst) != fmi2OK) return fmi2Error;
+            if (update_derivatives(inst, "fmi2GetReal") != fmi2OK) return fmi2Error;
             value[i] = inst->xdot[r - VR_DX];
         } else if (r < VR_P) value[i] = inst->d.u[r - VR_U];
         else if (r < VR_PC) value[i] = inst->d.p[r - VR_P];
         else if (r < VR_Z) {
-            if (update_calculated(inst) != fmi2OK) return fmi2Error;
+            if (update_calculated(inst, "fmi2GetReal") != fmi2OK) return fmi2Error;
             value[i] = inst->pc[r - VR_PC];
         } else if (r < VR_END) {
-            if (update_algebraics(inst) != fmi2OK) return fmi2Error;
+            if (update_algebraics(inst, "fmi2GetReal") != fmi2OK) return fmi2Error;
             value[i] = inst->z[r - VR_Z];
         } else
             return fail(inst, "fmi2GetReal: unknown value reference %u (this FMU has %d)", r, VR_END);
@@ -449,32 +574,92 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 /* ------------------------------------------------------------------------------------------------ */
 /* FMU state                                                                                         */
 
+/* The modes an instance of each interface can be in: a restored state must not move an instance into the
+ * other interface's state machine. */
+#define MODES_ME (MODE_INSTANTIATED | MODE_INIT | MODE_EVENT | MODE_CONTINUOUS | MODE_TERMINATED | MODE_ERROR)
+#define MODES_CS \
+    (MODE_INSTANTIATED | MODE_INIT | MODE_STEP_COMPLETE | MODE_STEP_FAILED | MODE_TERMINATED | MODE_ERROR)
+
+/* fmi2Error (logged) for a state that cannot be restored into inst, else fmi2OK. Serialized bytes may come
+ * from any file, so everything the integrator and the model rely on is checked, as fmi2SetReal would. */
+static fmi2Status check_state(Instance *inst, const char *fn, const ModelData *s) {
+    const int modes = inst->type == fmi2ModelExchange ? MODES_ME : MODES_CS;
+    if (memcmp(s->magic, STATE_MAGIC, 8) != 0)
+        return fail(inst, "%s: the bytes are not a serialized state of this FMU", fn);
+    if (strncmp(s->guid, MODEL_GUID, sizeof s->guid) != 0)
+        return fail(inst, "%s: the state was saved by an FMU with another GUID (this one is %s)", fn, MODEL_GUID);
+    if (!(s->mode > 0 && (s->mode & (s->mode - 1)) == 0 && (s->mode & modes)))
+        return fail(inst, "%s: the state's mode %d is not one of a %s instance", fn, s->mode,
+                    interface_name(inst->type));
+    if (!isfinite(s->time) || !(s->rtol > 0.0 && s->rtol < 1.0) || !(s->h_next >= 0.0 && isfinite(s->h_next)))
+        return fail(inst, "%s: the state's time %g, tolerance %g or step %g is invalid", fn, s->time, s->rtol,
+                    s->h_next);
+    for (int i = 0; i < NX + NU; i++) {
+        const double v = i < NX ? s->x[i] : s->u[i - NX];
+        if (!isfinite(v))
+            return fail(inst, "%s: the state's '%s' = %g is not finite", fn,
+                        VARIABLE_NAMES[i < NX ? VR_X + i : VR_U + i - NX], v);
+    }
+    for (int k = 0; k < NP; k++)
+        if (!(s->p[k] >= P_MIN[k] && s->p[k] <= P_MAX[k])) /* also refuses NaN */
+            return fail(inst, "%s: the state's parameter '%s' = %.17g is outside its range [%g, %g]", fn,
+                        VARIABLE_NAMES[VR_P + k], s->p[k], P_MIN[k], P_MAX[k]);
+    return fmi2OK;
+}
+
+/* The node of inst's list that `state` points to, or NULL. Only pointer values are compared. */
+static SavedState *owned_state(const Instance *inst, const void *state) {
+    for (SavedState *s = inst->states; s != NULL; s = s->next)
+        if ((const void *)s == state) return s;
+    return NULL;
+}
+
+static SavedState *new_state(Instance *inst) {
+    SavedState *s = allocate(&inst->cb, 1, sizeof *s);
+    if (s == NULL) return NULL;
+    s->next = inst->states;
+    inst->states = s;
+    return s;
+}
+
+/* The state to write into: a new one when *FMUstate is NULL, else one of inst's (NULL and logged if not). */
+static SavedState *target_state(Instance *inst, const char *fn, fmi2FMUstate current) {
+    SavedState *s = current == NULL ? new_state(inst) : owned_state(inst, current);
+    if (s == NULL) {
+        if (current == NULL)
+            fail(inst, "%s: out of memory", fn);
+        else
+            fail(inst, "%s: *FMUstate %p is not a state of this instance (pass NULL for a new one)", fn, current);
+    }
+    return s;
+}
+
+/* inst's state `state`, or NULL (and logged) when it is none of them: freed, foreign or NULL. */
+static SavedState *existing_state(Instance *inst, const char *fn, fmi2FMUstate state) {
+    SavedState *s = owned_state(inst, state);
+    if (s == NULL)
+        fail(inst, "%s: FMUstate %p is not a state of this instance (states are per instance; use "
+                   "fmi2SerializeFMUstate to move one to another instance)", fn, state);
+    return s;
+}
+
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     Instance *inst = (Instance *)c;
     if (bad_call(inst, "fmi2GetFMUstate", ANY_MODE_BUT_START)) return fmi2Error;
     if (null_argument(inst, "fmi2GetFMUstate", "FMUstate", FMUstate, 1)) return fmi2Error;
-    ModelData *saved = (ModelData *)*FMUstate;
-    if (saved == NULL) {
-        saved = allocate(&inst->cb, 1, sizeof(ModelData));
-        if (saved == NULL) return fail(inst, "fmi2GetFMUstate: out of memory");
-    } else if (memcmp(saved->magic, STATE_MAGIC, 8) != 0)
-        return fail(inst, "fmi2GetFMUstate: *FMUstate is not a state of this FMU");
-    memcpy(saved, &inst->d, sizeof(ModelData));
+    SavedState *saved = target_state(inst, "fmi2GetFMUstate", *FMUstate);
+    if (saved == NULL) return fmi2Error;
+    memcpy(&saved->d, &inst->d, sizeof saved->d);
     *FMUstate = saved;
     return fmi2OK;
-}
-
-static int valid_state(const ModelData *s) {
-    return memcmp(s->magic, STATE_MAGIC, 8) == 0 && strncmp(s->guid, MODEL_GUID, sizeof s->guid) == 0;
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     Instance *inst = (Instance *)c;
     if (bad_call(inst, "fmi2SetFMUstate", ANY_MODE_BUT_START)) return fmi2Error;
-    if (null_argument(inst, "fmi2SetFMUstate", "FMUstate", FMUstate, 1)) return fmi2Error;
-    const ModelData *saved = (const ModelData *)FMUstate;
-    if (!valid_state(saved)) return fail(inst, "fmi2SetFMUstate: the state does not belong to this FMU");
-    memcpy(&inst->d, saved, sizeof(ModelData));
+    const SavedState *saved = existing_state(inst, "fmi2SetFMUstate", FMUstate);
+    if (saved == NULL || check_state(inst, "fmi2SetFMUstate", &saved->d) != fmi2OK) return fmi2Error;
+    memcpy(&inst->d, &saved->d, sizeof(ModelData));
     inst->pc_valid = 0;
     invalidate(inst);
     update_tolerances(inst);
@@ -485,8 +670,14 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     Instance *inst = (Instance *)c;
     if (bad_call(inst, "fmi2FreeFMUstate", ANY_MODE_BUT_START)) return fmi2Error;
     if (FMUstate == NULL || *FMUstate == NULL) return fmi2OK;
-    memset(*FMUstate, 0, sizeof(ModelData));
-    inst->cb.freeMemory(*FMUstate);
+    if (existing_state(inst, "fmi2FreeFMUstate", *FMUstate) == NULL) return fmi2Error;
+    for (SavedState **link = &inst->states; *link != NULL; link = &(*link)->next)
+        if ((void *)*link == *FMUstate) {
+            SavedState *gone = *link;
+            *link = gone->next;
+            inst->cb.freeMemory(gone);
+            break;
+        }
     *FMUstate = NULL;
     return fmi2OK;
 }
@@ -495,7 +686,7 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, si
     Instance *inst = (Instance *)c;
     if (bad_call(inst, "fmi2SerializedFMUstateSize", ANY_MODE_BUT_START)) return fmi2Error;
     if (null_argument(inst, "fmi2SerializedFMUstateSize", "size", size, 1)) return fmi2Error;
-    (void)FMUstate;
+    if (existing_state(inst, "fmi2SerializedFMUstateSize", FMUstate) == NULL) return fmi2Error;
     *size = sizeof(ModelData);
     return fmi2OK;
 }
@@ -503,45 +694,49 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, si
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size) {
     Instance *inst = (Instance *)c;
     if (bad_call(inst, "fmi2SerializeFMUstate", ANY_MODE_BUT_START)) return fmi2Error;
-    if (null_argument(inst, "fmi2SerializeFMUstate", "FMUstate", FMUstate, 1) ||
-        null_argument(inst, "fmi2SerializeFMUstate", "serializedState", serializedState, 1))
-        return fmi2Error;
+    if (null_argument(inst, "fmi2SerializeFMUstate", "serializedState", serializedState, 1)) return fmi2Error;
+    const SavedState *saved = existing_state(inst, "fmi2SerializeFMUstate", FMUstate);
+    if (saved == NULL) return fmi2Error;
     if (size != sizeof(ModelData))
         return fail(inst, "fmi2SerializeFMUstate: buffer size %zu, expected %zu", size, sizeof(ModelData));
-    if (!valid_state((const ModelData *)FMUstate))
-        return fail(inst, "fmi2SerializeFMUstate: the state does not belong to this FMU");
-    memcpy(serializedState, FMUstate, sizeof(ModelData));
+    memcpy(serializedState, &saved->d, sizeof(ModelData));
     return fmi2OK;
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
                                    fmi2FMUstate *FMUstate) {
     Instance *inst = (Instance *)c;
-    if (bad_call(inst, "fmi2DeSerializeFMUstate", ANY_MODE_BUT_START)) return fmi2Error;
-    if (null_argument(inst, "fmi2DeSerializeFMUstate", "serializedState", serializedState, 1) ||
-        null_argument(inst, "fmi2DeSerializeFMUstate", "FMUstate", FMUstate, 1))
+    const char *fn = "fmi2DeSerializeFMUstate";
+    if (bad_call(inst, fn, ANY_MODE_BUT_START)) return fmi2Error;
+    if (null_argument(inst, fn, "serializedState", serializedState, 1) || null_argument(inst, fn, "FMUstate", FMUstate, 1))
         return fmi2Error;
-    if (size != sizeof(ModelData))
-        return fail(inst, "fmi2DeSerializeFMUstate: %zu bytes, expected %zu", size, sizeof(ModelData));
+    if (size != sizeof(ModelData)) return fail(inst, "%s: %zu bytes, expected %zu", fn, size, sizeof(ModelData));
     ModelData candidate;
     memcpy(&candidate, serializedState, sizeof candidate);
-    if (!valid_state(&candidate))
-        return fail(inst, "fmi2DeSerializeFMUstate: the bytes are not a serialized state of this FMU");
-    if (!isfinite(candidate.time) || !ros_all_finite(candidate.x, NX) || !ros_all_finite(candidate.u, NU) ||
-        !ros_all_finite(candidate.p, NP))
-        return fail(inst, "fmi2DeSerializeFMUstate: the serialized state holds non-finite values");
-    ModelData *saved = (ModelData *)*FMUstate;
-    if (saved == NULL) {
-        saved = allocate(&inst->cb, 1, sizeof(ModelData));
-        if (saved == NULL) return fail(inst, "fmi2DeSerializeFMUstate: out of memory");
-    }
-    memcpy(saved, &candidate, sizeof candidate);
+    if (check_state(inst, fn, &candidate) != fmi2OK) return fmi2Error;
+    SavedState *saved = target_state(inst, fn, *FMUstate);
+    if (saved == NULL) return fmi2Error;
+    memcpy(&saved->d, &candidate, sizeof candidate);
     *FMUstate = saved;
     return fmi2OK;
 }
 
 /* ------------------------------------------------------------------------------------------------ */
 /* directional derivatives from the generated Jacobian d(xdot, z)/d(x, u)                            */
+
+/* Row of the full Jacobian for an unknown (a derivative or an algebraic variable), or -1. */
+static int jacobian_row(fmi2ValueReference r) {
+    if (r >= VR_DX && r < VR_U) return (int)(r - VR_DX);
+    if (r >= VR_Z && r < VR_END) return NX + (int)(r - VR_Z);
+    return -1;
+}
+
+/* Column of the full Jacobian for a known (a state or an input), or -1. */
+static int jacobian_column(fmi2ValueReference r) {
+    if (r < VR_DX) return (int)(r - VR_X);
+    if (r >= VR_U && r < VR_P) return NX + (int)(r - VR_U);
+    return -1;
+}
 
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
                                         const fmi2ValueReference vKnown_ref[], size_t nKnown, const fmi2Real dvKnown[],
@@ -554,29 +749,23 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
         null_argument(inst, fn, "dvKnown", dvKnown, nKnown) || null_argument(inst, fn, "dvUnknown", dvUnknown, nUnknown))
         return fmi2Error;
     enum { ROWS = NX + NZ, COLS = NX + NU };
-    int row[LEN(ROWS)], col[LEN(COLS)];
-    for (size_t i = 0; i < nUnknown; i++) {
-        const fmi2ValueReference r = vUnknown_ref[i];
-        if (r >= VR_DX && r < VR_U) row[i] = (int)(r - VR_DX);
-        else if (r >= VR_Z && r < VR_END) row[i] = NX + (int)(r - VR_Z);
-        else return fail(inst, "%s: unknown %u is not a state derivative or an algebraic variable", fn, r);
-        if (i >= ROWS) return fail(inst, "%s: more unknowns than rows", fn);
-    }
+    /* validate every reference first, so that a refused call writes nothing */
+    for (size_t i = 0; i < nUnknown; i++)
+        if (jacobian_row(vUnknown_ref[i]) < 0)
+            return fail(inst, "%s: unknown %u is not a state derivative or an algebraic variable", fn, vUnknown_ref[i]);
     for (size_t j = 0; j < nKnown; j++) {
-        const fmi2ValueReference r = vKnown_ref[j];
-        if (r < VR_DX) col[j] = (int)(r - VR_X);
-        else if (r >= VR_U && r < VR_P) col[j] = NX + (int)(r - VR_U);
-        else return fail(inst, "%s: known %u is not a state or an input", fn, r);
-        if (!isfinite(dvKnown[j])) return fail(inst, "%s: dvKnown[%zu] is not finite", fn, j);
-        if (j >= COLS) return fail(inst, "%s: more knowns than columns", fn);
+        if (jacobian_column(vKnown_ref[j]) < 0)
+            return fail(inst, "%s: known %u is not a state or an input", fn, vKnown_ref[j]);
+        if (!isfinite(dvKnown[j])) return fail(inst, "%s: dvKnown[%zu] = %g is not finite", fn, j, dvKnown[j]);
     }
     double jac_all[LEN(ROWS * COLS)];
     if (call(inst, model_full_jacobian, inst->d.time, inst->d.x, jac_all, NULL) != 0 || !ros_all_finite(jac_all, ROWS * COLS))
         return fail(inst, "%s: the Jacobian is not finite at t = %.17g", fn, inst->d.time);
     for (size_t i = 0; i < nUnknown; i++) {
-        double s = 0.0;
-        for (size_t j = 0; j < nKnown; j++) s += jac_all[col[j] * ROWS + row[i]] * dvKnown[j];
-        dvUnknown[i] = s;
+        const int row = jacobian_row(vUnknown_ref[i]);
+        double sum = 0.0;
+        for (size_t j = 0; j < nKnown; j++) sum += jac_all[jacobian_column(vKnown_ref[j]) * ROWS + row] * dvKnown[j];
+        dvUnknown[i] = sum;
     }
     return fmi2OK;
 }
@@ -588,7 +777,7 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
                                        const fmi2Integer order[], const fmi2Real value[]) {
     Instance *inst = (Instance *)c;
     (void)vr; (void)order; (void)value;
-    if (bad_call(inst, "fmi2SetRealInputDerivatives", MODE_INSTANTIATED | MODE_INIT | MODE_STEP_COMPLETE))
+    if (bad_call(inst, "fmi2SetRealInputDerivatives", ONLY_CS | MODE_INSTANTIATED | MODE_INIT | MODE_STEP_COMPLETE))
         return fmi2Error;
     if (nvr == 0) return fmi2OK;
     return fail(inst, "fmi2SetRealInputDerivatives: inputs are held constant over a step (canInterpolateInputs=false)");
@@ -598,7 +787,8 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
                                         const fmi2Integer order[], fmi2Real value[]) {
     Instance *inst = (Instance *)c;
     (void)vr; (void)order; (void)value;
-    if (bad_call(inst, "fmi2GetRealOutputDerivatives", MODE_STEP_COMPLETE | MODE_STEP_FAILED | MODE_TERMINATED | MODE_ERROR))
+    if (bad_call(inst, "fmi2GetRealOutputDerivatives",
+                 ONLY_CS | MODE_STEP_COMPLETE | MODE_STEP_FAILED | MODE_TERMINATED | MODE_ERROR))
         return fmi2Error;
     if (nvr == 0) return fmi2OK;
     return fail(inst, "fmi2GetRealOutputDerivatives: not provided (maxOutputDerivativeOrder=0)");
@@ -608,11 +798,13 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     Instance *inst = (Instance *)c;
     (void)noSetFMUStatePriorToCurrentPoint;
-    if (bad_call(inst, "fmi2DoStep", MODE_STEP_COMPLETE)) return fmi2Error;
+    if (bad_call(inst, "fmi2DoStep", ONLY_CS | MODE_STEP_COMPLETE)) return fmi2Error;
     const double t = currentCommunicationPoint, h = communicationStepSize;
     if (!isfinite(t) || !isfinite(h))
         return fail(inst, "fmi2DoStep: communication point %g and step %g must be finite", t, h);
     if (!(h > 0.0)) return fail(inst, "fmi2DoStep: communicationStepSize %g must be > 0", h);
+    if (!isfinite(t + h) || !(t + h > t))
+        return fail(inst, "fmi2DoStep: a step of %g from t = %.17g does not advance time in double precision", h, t);
     if (fabs(t - inst->d.time) > 1e-9 * fmax(1.0, fabs(t)))
         return fail(inst, "fmi2DoStep: communication point %.17g does not match the FMU's time %.17g", t, inst->d.time);
     RosProblem prob = {NX, rhs, jac, inst, inst->d.rtol, inst->atol, h, MAX_STEPS_PER_COMMUNICATION_STEP};
@@ -638,47 +830,55 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
 
 fmi2Status fmi2CancelStep(fmi2Component c) {
     Instance *inst = (Instance *)c;
-    if (inst == NULL) return fmi2Error;
+    if (bad_call(inst, "fmi2CancelStep", ONLY_CS | ANY_MODE_BUT_START)) return fmi2Error;
     return fail(inst, "fmi2CancelStep: steps are never asynchronous in this FMU");
 }
 
-static fmi2Status status_query(Instance *inst, const char *fn) {
-    if (bad_call(inst, fn, MODE_STEP_COMPLETE | MODE_STEP_FAILED | MODE_TERMINATED)) return fmi2Error;
+/* answered_kind of a query that answers no status kind (fmi2DoStep never returns fmi2Pending) */
+#define NO_KIND (-1)
+
+/* The checks every status query shares: a live co-simulation instance after a step, a value pointer, and a
+ * status kind the query answers (others get fmi2Discard, as FMI 2.0 section 4.2.3 asks). */
+static fmi2Status status_query(Instance *inst, const char *fn, const void *value, int kind, int answered_kind) {
+    if (bad_call(inst, fn, ONLY_CS | MODE_STEP_COMPLETE | MODE_STEP_FAILED | MODE_TERMINATED)) return fmi2Error;
+    if (null_argument(inst, fn, "value", value, 1)) return fmi2Error;
+    if (answered_kind == NO_KIND || kind != answered_kind) {
+        log_message(inst, fmi2Discard, "logStatusDiscard", "%s: status kind %d is not provided by this FMU", fn, kind);
+        return fmi2Discard;
+    }
     return fmi2OK;
 }
 
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
     Instance *inst = (Instance *)c;
-    if (status_query(inst, "fmi2GetStatus") != fmi2OK) return fmi2Error;
-    if (s != fmi2DoStepStatus || value == NULL) return fmi2Discard;
+    const fmi2Status status = status_query(inst, "fmi2GetStatus", value, (int)s, fmi2DoStepStatus);
+    if (status != fmi2OK) return status;
     *value = inst->d.mode == MODE_STEP_FAILED ? fmi2Discard : fmi2OK;
     return fmi2OK;
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
     Instance *inst = (Instance *)c;
-    if (status_query(inst, "fmi2GetRealStatus") != fmi2OK) return fmi2Error;
-    if (s != fmi2LastSuccessfulTime || value == NULL) return fmi2Discard;
+    const fmi2Status status = status_query(inst, "fmi2GetRealStatus", value, (int)s, fmi2LastSuccessfulTime);
+    if (status != fmi2OK) return status;
     *value = inst->d.time;
     return fmi2OK;
 }
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
-    (void)s; (void)value;
-    return status_query((Instance *)c, "fmi2GetIntegerStatus") == fmi2OK ? fmi2Discard : fmi2Error;
+    return status_query((Instance *)c, "fmi2GetIntegerStatus", value, (int)s, NO_KIND);
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
     Instance *inst = (Instance *)c;
-    if (status_query(inst, "fmi2GetBooleanStatus") != fmi2OK) return fmi2Error;
-    if (s != fmi2Terminated || value == NULL) return fmi2Discard;
+    const fmi2Status status = status_query(inst, "fmi2GetBooleanStatus", value, (int)s, fmi2Terminated);
+    if (status != fmi2OK) return status;
     *value = fmi2False;
     return fmi2OK;
 }
 
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
-    (void)s; (void)value;
-    return status_query((Instance *)c, "fmi2GetStringStatus") == fmi2OK ? fmi2Discard : fmi2Error;
+    return status_query((Instance *)c, "fmi2GetStringStatus", value, (int)s, NO_KIND);
 }
 
 /* ------------------------------------------------------------------------------------------------ */
@@ -686,14 +886,14 @@ fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2Stri
 
 fmi2Status fmi2EnterEventMode(fmi2Component c) {
     Instance *inst = (Instance *)c;
-    if (bad_call(inst, "fmi2EnterEventMode", MODE_EVENT | MODE_CONTINUOUS)) return fmi2Error;
+    if (bad_call(inst, "fmi2EnterEventMode", ONLY_ME | MODE_EVENT | MODE_CONTINUOUS)) return fmi2Error;
     inst->d.mode = MODE_EVENT;
     return fmi2OK;
 }
 
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo) {
     Instance *inst = (Instance *)c;
-    if (bad_call(inst, "fmi2NewDiscreteStates", MODE_EVENT)) return fmi2Error;
+    if (bad_call(inst, "fmi2NewDiscreteStates", ONLY_ME | MODE_EVENT)) return fmi2Error;
     if (null_argument(inst, "fmi2NewDiscreteStates", "eventInfo", eventInfo, 1)) return fmi2Error;
     eventInfo->newDiscreteStatesNeeded = fmi2False;
     eventInfo->terminateSimulation = fmi2False;
@@ -706,7 +906,7 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo) {
 
 fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
     Instance *inst = (Instance *)c;
-    if (bad_call(inst, "fmi2EnterContinuousTimeMode", MODE_EVENT)) return fmi2Error;
+    if (bad_call(inst, "fmi2EnterContinuousTimeMode", ONLY_ME | MODE_EVENT)) return fmi2Error;
     inst->d.mode = MODE_CONTINUOUS;
     return fmi2OK;
 }
@@ -715,7 +915,7 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStat
                                        fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation) {
     Instance *inst = (Instance *)c;
     (void)noSetFMUStatePriorToCurrentPoint;
-    if (bad_call(inst, "fmi2CompletedIntegratorStep", MODE_CONTINUOUS)) return fmi2Error;
+    if (bad_call(inst, "fmi2CompletedIntegratorStep", ONLY_ME | MODE_CONTINUOUS)) return fmi2Error;
     if (null_argument(inst, "fmi2CompletedIntegratorStep", "enterEventMode", enterEventMode, 1) ||
         null_argument(inst, "fmi2CompletedIntegratorStep", "terminateSimulation", terminateSimulation, 1))
         return fmi2Error;
@@ -726,7 +926,7 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStat
 
 fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
     Instance *inst = (Instance *)c;
-    if (bad_call(inst, "fmi2SetTime", MODE_EVENT | MODE_CONTINUOUS)) return fmi2Error;
+    if (bad_call(inst, "fmi2SetTime", ONLY_ME | MODE_EVENT | MODE_CONTINUOUS)) return fmi2Error;
     if (!isfinite(time)) return fail(inst, "fmi2SetTime: time %g is not finite", time);
     inst->d.time = time;
     invalidate(inst);
@@ -735,7 +935,7 @@ fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
 
 fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
     Instance *inst = (Instance *)c;
-    if (bad_call(inst, "fmi2SetContinuousStates", MODE_CONTINUOUS)) return fmi2Error;
+    if (bad_call(inst, "fmi2SetContinuousStates", ONLY_ME | MODE_CONTINUOUS)) return fmi2Error;
     if (nx != NX) return fail(inst, "fmi2SetContinuousStates: nx = %zu, this FMU has %d states", nx, NX);
     if (null_argument(inst, "fmi2SetContinuousStates", "x", x, nx)) return fmi2Error;
     for (size_t i = 0; i < nx; i++)
@@ -748,11 +948,10 @@ fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n
 
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
     Instance *inst = (Instance *)c;
-    if (bad_call(inst, "fmi2GetDerivatives", MODE_INIT | MODE_EVENT | MODE_CONTINUOUS | MODE_TERMINATED | MODE_ERROR))
-        return fmi2Error;
+    if (bad_call(inst, "fmi2GetDerivatives", ONLY_ME | MASK_ME_GET)) return fmi2Error;
     if (nx != NX) return fail(inst, "fmi2GetDerivatives: nx = %zu, this FMU has %d states", nx, NX);
     if (null_argument(inst, "fmi2GetDerivatives", "derivatives", derivatives, nx)) return fmi2Error;
-    if (update_derivatives(inst) != fmi2OK) return fmi2Error;
+    if (update_derivatives(inst, "fmi2GetDerivatives") != fmi2OK) return fmi2Error;
     memcpy(derivatives, inst->xdot, nx * sizeof(double));
     return fmi2OK;
 }
@@ -760,16 +959,14 @@ fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
     Instance *inst = (Instance *)c;
     (void)eventIndicators;
-    if (bad_call(inst, "fmi2GetEventIndicators", MODE_INIT | MODE_EVENT | MODE_CONTINUOUS | MODE_TERMINATED | MODE_ERROR))
-        return fmi2Error;
+    if (bad_call(inst, "fmi2GetEventIndicators", ONLY_ME | MASK_ME_GET)) return fmi2Error;
     if (ni != 0) return fail(inst, "fmi2GetEventIndicators: ni = %zu, this FMU has no event indicators", ni);
     return fmi2OK;
 }
 
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
     Instance *inst = (Instance *)c;
-    if (bad_call(inst, "fmi2GetContinuousStates", MODE_INIT | MODE_EVENT | MODE_CONTINUOUS | MODE_TERMINATED | MODE_ERROR))
-        return fmi2Error;
+    if (bad_call(inst, "fmi2GetContinuousStates", ONLY_ME | MASK_ME_GET)) return fmi2Error;
     if (nx != NX) return fail(inst, "fmi2GetContinuousStates: nx = %zu, this FMU has %d states", nx, NX);
     if (null_argument(inst, "fmi2GetContinuousStates", "x", x, nx)) return fmi2Error;
     memcpy(x, inst->d.x, nx * sizeof(double));
@@ -779,7 +976,7 @@ fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
     Instance *inst = (Instance *)c;
     if (bad_call(inst, "fmi2GetNominalsOfContinuousStates",
-                 MODE_INSTANTIATED | MODE_INIT | MODE_EVENT | MODE_CONTINUOUS | MODE_TERMINATED | MODE_ERROR))
+                 ONLY_ME | MODE_INSTANTIATED | MASK_ME_GET))
         return fmi2Error;
     if (nx != NX) return fail(inst, "fmi2GetNominalsOfContinuousStates: nx = %zu, this FMU has %d states", nx, NX);
     if (null_argument(inst, "fmi2GetNominalsOfContinuousStates", "x_nominal", x_nominal, nx)) return fmi2Error;
