@@ -19,7 +19,7 @@ import json
 import sys
 from pathlib import Path
 
-DEFAULT_FMU = Path("build/fmu/BlockPerson.fmu")
+from fmu.freshness import DEFAULT_PLANT_FMU
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -34,7 +34,7 @@ def main(argv: list[str] | None = None) -> int:
     source.add_argument("--profile", help="an optimization profile: its experiment and its [analysis] sweep")
     p.add_argument("--amplitude-deg", type=float, help="platform amplitude of the sweep (default 1)")
     p.add_argument("--freq", type=float, nargs="+", help="sweep frequencies, Hz")
-    p.add_argument("--fmu", type=Path, default=DEFAULT_FMU)
+    p.add_argument("--fmu", type=Path, default=DEFAULT_PLANT_FMU)
     p.add_argument("--out", type=Path, required=True)
     r = sub.add_parser("report", help="the pipeline's HTML report and results.json from a run directory")
     r.add_argument("--run-dir", type=Path, required=True, help="the pipeline's run directory")

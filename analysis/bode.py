@@ -17,6 +17,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from analysis.frequency import FRFCurve, reference_curve
+from pipeline.files import atomic_write_figure
 
 __all__ = ["bode_figure", "save_figure"]
 
@@ -116,6 +117,6 @@ def save_figure(fig: Figure, path_stem) -> tuple[Path, Path]:
     if not stem.parent.is_dir():
         raise ValueError(f"directory {str(stem.parent)!r} does not exist")
     png, svg = stem.with_suffix(".png"), stem.with_suffix(".svg")
-    fig.savefig(png, dpi=150)
-    fig.savefig(svg)
+    atomic_write_figure(fig, png, dpi=150)
+    atomic_write_figure(fig, svg)
     return png, svg

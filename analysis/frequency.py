@@ -36,6 +36,7 @@ Compute only; plotting is in :mod:`analysis.bode`.
 from __future__ import annotations
 
 import csv
+import io
 import math
 import re
 from collections.abc import Sequence
@@ -46,6 +47,7 @@ import control
 import numpy as np
 
 from analysis.stimulus import PRTS, Multisine, SineSequence
+from pipeline.files import atomic_write_text
 
 __all__ = [
     "FRFCurve",
@@ -506,10 +508,11 @@ def write_frf_csv(
     """Write :func:`frf_table` to a CSV file (full float precision) and return its path."""
     header, rows = frf_table(curves, include_coherence=include_coherence, phase_reference=phase_reference)
     path = Path(path)
-    with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(header)
-        w.writerows([[repr(x) for x in row] for row in rows])
+    buffer = io.StringIO()
+    w = csv.writer(buffer)
+    w.writerow(header)
+    w.writerows([[repr(x) for x in row] for row in rows])
+    atomic_write_text(path, buffer.getvalue())
     return path
 
 

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fmu.freshness import require_current_fmu
 from pipeline.cosim.experiment import load_experiment
 from pipeline.cosim.master import ClosedLoop
 from pipeline.cosim.params import load_params
@@ -40,8 +41,7 @@ def run_frequency(
 ) -> dict:
     """Sweep, linearize, evaluate Peterka's model, write the files; settings from a profile if given."""
     started = time.perf_counter()
-    if not Path(fmu_path).is_file():
-        raise OSError(f"plant FMU {fmu_path} does not exist; build it with `make fmu`")
+    require_current_fmu(fmu_path)
     settings = {}
     if profile is not None:
         from pipeline.optimize.profile import load_profile

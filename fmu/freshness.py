@@ -18,6 +18,8 @@ BUILDER_DIR = Path(__file__).resolve().parent
 # the builder's files whose content shapes an FMU (checks and command-line code do not)
 BUILDER_FILES = ("modelica.py", "causalize.py", "build.py", "description.py", "units.py")
 BUILD_INFO = "resources/build-info.json"
+#: where `make fmu` puts the study's plant, the commands' default (relative to the repository root)
+DEFAULT_PLANT_FMU = Path("build/fmu/BlockPerson.fmu")
 
 
 def source_digest(modelica_dir: Path = MODELICA_DIR) -> str:
@@ -56,3 +58,19 @@ def ensure_fmu(name: str, out_dir: Path, modelica_dir: Path = MODELICA_DIR) -> P
 
         build_fmu(class_name, out_dir, modelica_dir)
     return path
+
+
+def require_current_fmu(path: Path, modelica_dir: Path = MODELICA_DIR) -> None:
+    """Refuse a missing FMU, and an FMU this project built from sources that have changed since.
+
+    An FMU without this project's build record (built by another tool) is accepted as it is.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise OSError(f"plant FMU {path} does not exist; build it with `make fmu`")
+    info = read_build_info(path)
+    if info is not None and info.get("source_digest") != source_digest(modelica_dir):
+        raise OSError(
+            f"{path} is stale: it was built from Modelica or builder sources that have changed since; "
+            "rebuild it with `make fmu`"
+        )

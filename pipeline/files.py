@@ -36,6 +36,8 @@ def atomic_write_bytes(path, data):
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
+        # mkstemp makes the file 0600; give it the mode any new file gets, so shared runs stay readable
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         # Also on KeyboardInterrupt: never leave a stray temporary file behind.
@@ -47,7 +49,23 @@ def atomic_write_bytes(path, data):
     _fsync_directory(directory)
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write_text(path, text: str) -> None:
     """Write text (UTF-8) atomically; see :func:`atomic_write_bytes`."""
     os.makedirs(os.path.dirname(os.path.abspath(os.fspath(path))), exist_ok=True)
     atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_write_figure(fig, path, **savefig_options) -> None:
+    """Save a matplotlib figure atomically, in the format its suffix names (.png, .svg)."""
+    import io
+
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format=os.path.splitext(os.fspath(path))[1].lstrip("."), **savefig_options)
+    os.makedirs(os.path.dirname(os.path.abspath(os.fspath(path))), exist_ok=True)
+    atomic_write_bytes(path, buffer.getvalue())

@@ -27,9 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from fmu.freshness import DEFAULT_PLANT_FMU
 from pipeline.cosim.runfiles import write_json
-
-DEFAULT_FMU = Path("build/fmu/BlockPerson.fmu")
 
 
 def register(subparsers) -> None:
@@ -39,7 +38,7 @@ def register(subparsers) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--fmu", type=Path, default=DEFAULT_FMU)
+    p.add_argument("--fmu", type=Path, default=DEFAULT_PLANT_FMU)
     p.add_argument("--out", type=Path, default=Path("build/bench/results.json"))
     p.add_argument("--full", action="store_true", help="also run the full paper-scale PSO once")
     p.set_defaults(func=run)
@@ -171,12 +170,12 @@ def peak_memory_mib() -> dict[str, float]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from fmu.freshness import require_current_fmu
     from pipeline.cosim.compiled import CompiledClosedLoop
     from pipeline.cosim.master import ClosedLoop
     from pipeline.optimize.profile import load_profile
 
-    if not args.fmu.is_file():
-        raise OSError(f"plant FMU {args.fmu} does not exist; build it with `make fmu`")
+    require_current_fmu(args.fmu)
     fmu = args.fmu
     trial = 60.0
     results: dict = {"trial_s": trial, "timings": {}}

@@ -24,14 +24,13 @@ import json
 import time
 from pathlib import Path
 
+from fmu.freshness import DEFAULT_PLANT_FMU, require_current_fmu
 from pipeline.provenance import record
 
 from .experiment import load_experiment
 from .master import TRAJECTORY_COLUMNS, ClosedLoop
 from .params import load_params
 from .runfiles import write_json, write_trajectory_csv
-
-DEFAULT_FMU = Path("build/fmu/BlockPerson.fmu")
 
 
 def register(subparsers) -> None:
@@ -48,14 +47,14 @@ def register(subparsers) -> None:
     )
     p.add_argument("--controller", choices=("sns", "passive"), help="override the experiment's controller")
     p.add_argument("--params", type=Path, help="free parameters (JSON: name -> value), e.g. best_params.json")
-    p.add_argument("--fmu", type=Path, default=DEFAULT_FMU, help=f"plant FMU (default {DEFAULT_FMU})")
+    p.add_argument(
+        "--fmu", type=Path, default=DEFAULT_PLANT_FMU, help=f"plant FMU (default {DEFAULT_PLANT_FMU})"
+    )
     p.add_argument("--out", type=Path, required=True, help="output directory")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from fmu.freshness import is_fresh
-
     started = time.perf_counter()
     if args.profile:
         from pipeline.optimize.profile import load_profile
@@ -65,12 +64,7 @@ def run(args: argparse.Namespace) -> int:
         experiment = load_experiment(args.experiment)
     if args.controller:
         experiment = dataclasses.replace(experiment, controller=args.controller)
-    if not args.fmu.is_file():
-        raise OSError(f"plant FMU {args.fmu} does not exist; build it with `make fmu`")
-    if args.fmu == DEFAULT_FMU and not is_fresh(args.fmu):
-        raise OSError(
-            f"{args.fmu} is stale (its Modelica or builder sources changed); rebuild it with `make fmu`"
-        )
+    require_current_fmu(args.fmu)
     from . import figures
 
     with ClosedLoop(args.fmu, experiment, 1) as loop:

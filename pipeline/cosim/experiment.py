@@ -26,6 +26,10 @@ from pipeline.sns.balance import BalanceDesign
 BUILTIN_DIR = Path(__file__).resolve().parent / "experiments"
 
 
+#: the longest experiment (a day): beyond it the recorded trajectories would not fit in memory
+MAX_DURATION_S = 86400.0
+
+
 class ExperimentError(ValueError):
     """A malformed experiment file or value."""
 
@@ -199,7 +203,13 @@ def validate(x: Experiment) -> None:
     _check(
         src, x.controller in ("sns", "passive"), "experiment.controller", x.controller, '"sns" or "passive"'
     )
-    _check(src, x.duration_s > 0, "experiment.duration_s", x.duration_s, "> 0 s")
+    _check(
+        src,
+        0 < x.duration_s <= MAX_DURATION_S,
+        "experiment.duration_s",
+        x.duration_s,
+        f"0 < value <= {MAX_DURATION_S:g} s",
+    )
     _check(
         src,
         abs(x.platform.amplitude_deg) <= 8,

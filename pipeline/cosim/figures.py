@@ -9,6 +9,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from pipeline.files import atomic_write_figure  # noqa: E402
+
 
 def orientation_figure(runs: dict[str, dict], title: str = "Platform and body orientation"):
     """Platform angle and the body angle of each labelled run, degrees, against time."""
@@ -38,9 +40,8 @@ def tension_figure(run: dict, title: str = "Muscle tensions", coactivation_index
 
 def save(fig, stem: Path) -> list[Path]:
     """Write PNG and SVG next to each other; return the paths."""
-    stem.parent.mkdir(parents=True, exist_ok=True)
     paths = [stem.with_suffix(".png"), stem.with_suffix(".svg")]
-    fig.savefig(paths[0], dpi=130)
-    fig.savefig(paths[1])
+    atomic_write_figure(fig, paths[0], dpi=130)
+    atomic_write_figure(fig, paths[1])
     plt.close(fig)
     return paths

@@ -26,10 +26,10 @@ import argparse
 import json
 from pathlib import Path
 
+from fmu.freshness import DEFAULT_PLANT_FMU, require_current_fmu
+
 from .profile import load_profile
 from .run import STAGES, run_optimization
-
-DEFAULT_FMU = Path("build/fmu/BlockPerson.fmu")
 
 
 def register(subparsers) -> None:
@@ -52,14 +52,14 @@ def register(subparsers) -> None:
         help="evaluate on Dask: a LocalCluster on this machine, or a running scheduler (docs/cluster.md)",
     )
     p.add_argument("--resume", action="store_true", help="continue from the checkpoints in --out")
-    p.add_argument("--fmu", type=Path, default=DEFAULT_FMU, help=f"plant FMU (default {DEFAULT_FMU})")
+    p.add_argument(
+        "--fmu", type=Path, default=DEFAULT_PLANT_FMU, help=f"plant FMU (default {DEFAULT_PLANT_FMU})"
+    )
     p.add_argument("--out", type=Path, required=True, help="output directory")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from fmu.freshness import is_fresh
-
     profile = load_profile(args.profile, seed=args.seed, cost=args.cost)
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
@@ -67,12 +67,7 @@ def run(args: argparse.Namespace) -> int:
         from .cluster import check_cluster
 
         check_cluster(args.cluster, args.workers)
-    if not args.fmu.is_file():
-        raise OSError(f"plant FMU {args.fmu} does not exist; build it with `make fmu`")
-    if args.fmu == DEFAULT_FMU and not is_fresh(args.fmu):
-        raise OSError(
-            f"{args.fmu} is stale (its Modelica or builder sources changed); rebuild it with `make fmu`"
-        )
+    require_current_fmu(args.fmu)
     stages = tuple(STAGES) if args.stage == "both" else (args.stage,)
     try:
         result = run_optimization(

@@ -13,6 +13,7 @@ Built-in profiles: paper (the study's settings) and quick (a few minutes on two 
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -90,6 +91,34 @@ _KEYS = {
 }
 
 
+#: the [analysis] keys and what each must be: (check, expectation)
+_SWEEP_RULES = {
+    "amplitude_deg": (lambda v: 0 < v <= 4, "0 < value <= 4 deg"),
+    "transient_periods": (lambda v: v >= 0, "an integer >= 0"),
+    "analysis_periods": (lambda v: v >= 1, "an integer >= 1"),
+    "min_transient_s": (lambda v: 0 <= v <= 600, "0 <= value <= 600 s"),
+}
+
+
+def _sweep_settings(path: Path, sweep: dict) -> dict:
+    """The [analysis] sweep settings, range-checked."""
+    for key, (ok, expected) in _SWEEP_RULES.items():
+        if key in sweep and not ok(sweep[key]):
+            raise ProfileError(
+                f"{path}: analysis.{key} = {sweep[key]!r} is out of range; expected {expected}"
+            )
+    if "freq_hz" in sweep:
+        freqs = sweep["freq_hz"]
+        valid = all(isinstance(f, (int, float)) and not isinstance(f, bool) and 0 < f <= 5 for f in freqs)
+        if not freqs or not valid or len(set(freqs)) != len(freqs):
+            raise ProfileError(
+                f"{path}: analysis.freq_hz = {freqs!r}; expected a non-empty list of distinct frequencies "
+                "in (0, 5] Hz"
+            )
+        sweep["freq_hz"] = tuple(float(f) for f in freqs)
+    return sweep
+
+
 def load_profile(name_or_path: str | Path, seed: int | None = None, cost: str | None = None) -> Profile:
     """A built-in profile by name or a profile file; `seed` and `cost` override the file's values."""
     path, data = read_toml(name_or_path, PROFILE_DIR, "profile", ProfileError)
@@ -99,6 +128,8 @@ def load_profile(name_or_path: str | Path, seed: int | None = None, cost: str | 
     values = {}
     for section, keys in _KEYS.items():
         table = data.get(section, {})
+        if not isinstance(table, dict):
+            raise ProfileError(f"{path}: {section} must be a table ([{section}]), got {table!r}")
         bad = sorted(set(table) - set(keys))
         if bad:
             raise ProfileError(f"{path}: unknown key(s) {bad} in [{section}]; expected {sorted(keys)}")
@@ -109,6 +140,8 @@ def load_profile(name_or_path: str | Path, seed: int | None = None, cost: str | 
                     value = float(value)
                 if not isinstance(value, kind) or isinstance(value, bool):
                     raise ProfileError(f"{path}: {section}.{key} must be a {kind.__name__}, got {value!r}")
+                if kind is float and not math.isfinite(value):
+                    raise ProfileError(f"{path}: {section}.{key} must be finite, got {value!r}")
                 values[f"{section}.{key}"] = value
     cost = cost if cost is not None else values.get("optimize.cost", "study")
     if cost not in COSTS:
@@ -155,9 +188,7 @@ def load_profile(name_or_path: str | Path, seed: int | None = None, cost: str | 
     band = values.get("pso.band", 0.2)
     if not 0.0 < band < 1.0:
         raise ProfileError(f"{path}: pso.band = {band!r}; expected a fraction in (0, 1)")
-    sweep = {k.split(".", 1)[1]: v for k, v in values.items() if k.startswith("analysis.")}
-    if "freq_hz" in sweep:
-        if not sweep["freq_hz"] or not all(isinstance(f, (int, float)) and f > 0 for f in sweep["freq_hz"]):
-            raise ProfileError(f"{path}: analysis.freq_hz must be a non-empty list of frequencies > 0 Hz")
-        sweep["freq_hz"] = tuple(float(f) for f in sweep["freq_hz"])
+    sweep = _sweep_settings(
+        path, {k.split(".", 1)[1]: v for k, v in values.items() if k.startswith("analysis.")}
+    )
     return Profile(path.stem, experiment, base_experiment, cost, backend, pso, band, str(path), sweep)

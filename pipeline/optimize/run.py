@@ -55,13 +55,13 @@ def run_optimization(
 
     `workers` processes evaluate the swarms (default: all cores); with `cluster` ("local" or a scheduler
     address) Dask workers do (SwarmEvaluator)."""
-    out.mkdir(parents=True, exist_ok=True)
     with ClosedLoop(fmu_path, profile.experiment, 1) as probe:
         spec = probe.network.spec
         names = spec.free_parameter_names()
         seed = spec.free_parameter_defaults()
         guid = probe.fmu.guid
         design = probe.design.to_dict()
+    out.mkdir(parents=True, exist_ok=True)  # only once the FMU and the network load
     context = {
         "fmu_guid": guid,
         "experiment": profile.experiment.to_dict(),

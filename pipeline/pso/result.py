@@ -1,12 +1,15 @@
 """The state of a swarm after an epoch, which is both the run's result and its checkpoint content."""
 
 import csv
+import io
 import json
 import math
 import os
 from dataclasses import dataclass
 
 import numpy as np
+
+from pipeline.files import atomic_write_text
 
 from .config import PSOConfig, fingerprint, run_identity
 from .problem import Problem
@@ -241,9 +244,10 @@ class PSOResult:
 
         Floats are written with ``repr`` (exact round trip); a NaN mean cost is written ``nan``.
         """
-        with open(os.fspath(path), "w", encoding="utf-8", newline="") as f:
-            writer = csv.writer(f)
-            writer.writerow(list(HISTORY_COLUMNS) + [f"best:{name}" for name in self.problem.names])
-            for r in self.history:
-                scalars = [r.epoch, repr(r.best_cost), repr(r.mean_cost), repr(r.spread), r.n_penalized]
-                writer.writerow(scalars + [repr(v) for v in r.best_position])
+        buffer = io.StringIO()
+        writer = csv.writer(buffer)
+        writer.writerow(list(HISTORY_COLUMNS) + [f"best:{name}" for name in self.problem.names])
+        for r in self.history:
+            scalars = [r.epoch, repr(r.best_cost), repr(r.mean_cost), repr(r.spread), r.n_penalized]
+            writer.writerow(scalars + [repr(v) for v in r.best_position])
+        atomic_write_text(path, buffer.getvalue())

@@ -25,6 +25,7 @@ from pipeline.optimize.evaluate import SwarmEvaluator, evaluate_chunk
 from pipeline.optimize.profile import load_profile
 from pipeline.optimize.run import run_optimization
 from pipeline.provenance import file_sha256
+from tests.common import without_timing
 
 from .plugins import ExitDuringBatch
 
@@ -49,15 +50,6 @@ def _optimize(fmu: Path, out: Path, *options: str, env=None) -> None:
     assert done.returncode == 0, done.stderr
 
 
-def _without_timing(value):
-    """A JSON document without its wall times and provenance (they differ between equal runs)."""
-    if isinstance(value, dict):
-        return {k: _without_timing(v) for k, v in value.items() if k not in ("wall_time_s", "provenance")}
-    if isinstance(value, list):
-        return [_without_timing(v) for v in value]
-    return value
-
-
 def _same_run(a: Path, b: Path) -> None:
     """Two optimizer output directories hold the same run: every file equal, JSON files up to their
     wall times and provenance."""
@@ -65,7 +57,7 @@ def _same_run(a: Path, b: Path) -> None:
     assert names == sorted(p.name for p in b.iterdir())
     for name in names:
         if name.endswith(".json") and not name.startswith("checkpoint"):
-            ra, rb = (_without_timing(json.loads((d / name).read_text())) for d in (a, b))
+            ra, rb = (without_timing(json.loads((d / name).read_text())) for d in (a, b))
             assert ra == rb, name
         else:
             assert (a / name).read_bytes() == (b / name).read_bytes(), name

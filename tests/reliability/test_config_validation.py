@@ -1,6 +1,6 @@
 """Malformed configuration: any experiment or profile file is either accepted or refused with the module's
 error naming the file, never with another exception (tests/cosim/test_experiment.py and tests/optimize
-check the messages of chosen cases; here Hypothesis writes the files). Known gaps are strict xfails."""
+check the messages of chosen cases; here Hypothesis writes the files)."""
 
 from __future__ import annotations
 
@@ -117,13 +117,7 @@ def test_any_profile_file_is_accepted_or_refused_naming_the_file(tmp_path, doc):
     ],
     ids=["section-not-a-table", "nan-amplitude", "infinite-frequency", "negative-periods", "endless-run"],
 )
-@pytest.mark.xfail(
-    strict=True,
-    reason="known gaps in pipeline/optimize/profile.py ([analysis] values are not range-checked, a section "
-    "that is not a table raises TypeError) and pipeline/cosim/experiment.py (no upper bound on duration_s, "
-    "so 1e300 s is accepted and fails only when the run allocates its arrays)",
-)
-def test_known_gaps_in_configuration_checks(tmp_path, kind, text, key):
+def test_more_bad_configurations_are_refused_naming_the_key(tmp_path, kind, text, key):
     path = tmp_path / f"{kind}.toml"
     path.write_text(text)
     load, error = (load_profile, ProfileError) if kind == "profile" else (load_experiment, ExperimentError)

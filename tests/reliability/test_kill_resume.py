@@ -21,6 +21,7 @@ import pytest
 
 from pipeline.optimize.run import STAGES
 from pipeline.pso import load_checkpoint
+from tests.common import without_timing
 
 REPO = Path(__file__).resolve().parents[2]
 INSTRUMENTED = Path(__file__).resolve().parent / "instrumented.py"
@@ -181,7 +182,7 @@ def test_random_kills_lose_at_most_the_epoch_in_progress_and_resume_to_the_same_
         json.loads((reference / "result.json").read_text()),
     )
     for key in ("stages", "best_parameters", "seed_cost", "seed_terms"):
-        assert ours[key] == theirs[key], key
+        assert without_timing(ours[key]) == without_timing(theirs[key]), key
     for name in ("history.csv", "table1_tonic.csv", "table2_synapses.csv", *sorted(NOT_ATOMIC)):
         assert (out / name).read_text() == (reference / name).read_text(), name
     for stage in STAGES:

@@ -31,10 +31,7 @@ window_end_s = 2.0
 SAFE_SUFFIXES = {".json", ".csv", ".md", ".png", ".svg", ".html"}
 # written in place today (see docs/reliability.md): PSOResult.write_history_csv (pipeline/pso/result.py) and
 # figures.save (pipeline/cosim/figures.py) open the final name directly
-KNOWN_IN_PLACE = {
-    "optimize": {"history_tonic.csv", "history_synapses.csv"},
-    "simulate": {"orientation.png", "orientation.svg", "tensions.png", "tensions.svg"},
-}
+COMMANDS = ("optimize", "simulate")
 
 
 @pytest.fixture(scope="module")
@@ -76,32 +73,16 @@ def written_in_place(out: Path, events: list[dict]) -> set[str]:
     return {Path(e["path"]).name for e in events if e["event"] == "open" and e["path"] in finals}
 
 
-@pytest.mark.parametrize("command", sorted(KNOWN_IN_PLACE))
+@pytest.mark.parametrize("command", COMMANDS)
 def test_results_and_checkpoints_are_written_to_a_temporary_file_and_renamed(runs, command):
     out, events = runs[command]
     renamed = {Path(e["dst"]).name for e in events if e["event"] == "rename"}
     files = {p.name for p in out.iterdir()}
-    assert written_in_place(out, events) - KNOWN_IN_PLACE[command] == set()
-    assert files - KNOWN_IN_PLACE[command] <= renamed, files - renamed
+    assert written_in_place(out, events) == set()  # results, histories, tables and figures alike
+    assert files <= renamed, files - renamed
     assert not [f for f in files if f.endswith(".tmp")], "a finished run leaves no temporary file"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="history_<stage>.csv (PSOResult.write_history_csv) and the figures (figures.save) are written "
-    "in place; they need the temporary-file-and-rename writer the other results use",
-)
-@pytest.mark.parametrize("command", sorted(KNOWN_IN_PLACE))
-def test_known_in_place_writers(runs, command):
-    out, events = runs[command]
-    assert written_in_place(out, events) == set()
-
-
-@pytest.mark.xfail(
-    strict=True,
-    reason="tempfile.mkstemp creates files 0600 and the atomic writers (pipeline.cosim.runfiles, "
-    "pipeline.pso.checkpoint) keep that mode: other users cannot read a shared run directory",
-)
 def test_results_get_the_permissions_of_any_new_file(runs):
     umask = os.umask(0)
     os.umask(umask)

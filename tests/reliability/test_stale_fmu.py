@@ -14,8 +14,8 @@ from pathlib import Path
 import pytest
 
 from fmu.freshness import BUILD_INFO, is_fresh
+from fmu.freshness import DEFAULT_PLANT_FMU as DEFAULT_FMU
 from pipeline.cli import main
-from pipeline.cosim.cli import DEFAULT_FMU
 
 REPO = Path(__file__).resolve().parents[2]
 SHORT = """
