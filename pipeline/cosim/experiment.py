@@ -133,16 +133,38 @@ _DESIGN_FIELDS = {
 }
 
 
-def _typed(source: str, key: str, value, kind):
+def _typed(source: str, key: str, value, kind, error: type[ValueError] = ExperimentError):
     kinds = kind if isinstance(kind, tuple) else (kind,)
     if float in kinds and isinstance(value, int) and not isinstance(value, bool):
         value = float(value)
     if not isinstance(value, kinds) or isinstance(value, bool):
         names = " or ".join(k.__name__ for k in kinds)
-        raise ExperimentError(f"{source}: {key} must be a {names}, got {value!r}")
+        raise error(f"{source}: {key} must be a {names}, got {value!r}")
     if isinstance(value, float) and not math.isfinite(value):
-        raise ExperimentError(f"{source}: {key} must be finite, got {value!r}")
+        raise error(f"{source}: {key} must be finite, got {value!r}")
     return value
+
+
+def read_sections(source: str, data: dict, schema: dict, error: type[ValueError], also=()) -> dict[str, dict]:
+    """The typed values of a TOML document's sections: {section: {key: value}}.
+
+    schema: {section: {key: type or tuple of types}}; also: further section names the caller reads itself.
+    Unknown sections or keys, a section that is not a table, a wrong type or a non-finite float are refused
+    with `error`, naming the source and the key.
+    """
+    unknown = sorted(set(data) - set(schema) - set(also))
+    if unknown:
+        raise error(f"{source}: unknown section(s) {unknown}; expected {sorted([*schema, *also])}")
+    values: dict[str, dict] = {}
+    for section, keys in schema.items():
+        table = data.get(section, {})
+        if not isinstance(table, dict):
+            raise error(f"{source}: {section} must be a table ([{section}]), got {table!r}")
+        bad = sorted(set(table) - set(keys))
+        if bad:
+            raise error(f"{source}: unknown key(s) {bad} in [{section}]; expected {sorted(keys)}")
+        values[section] = {k: _typed(source, f"{section}.{k}", v, keys[k], error) for k, v in table.items()}
+    return values
 
 
 def _check(source: str, ok: bool, key: str, value, expected: str) -> None:
@@ -152,20 +174,7 @@ def _check(source: str, ok: bool, key: str, value, expected: str) -> None:
 
 def experiment_from_dict(data: dict, name: str, source: str) -> Experiment:
     """Validate a parsed TOML document and build the Experiment."""
-    unknown = sorted(set(data) - set(_SECTIONS) - {"design"})
-    if unknown:
-        raise ExperimentError(
-            f"{source}: unknown section(s) {unknown}; expected {sorted([*_SECTIONS, 'design'])}"
-        )
-    values: dict[str, dict] = {}
-    for section, keys in _SECTIONS.items():
-        table = data.get(section, {})
-        if not isinstance(table, dict):
-            raise ExperimentError(f"{source}: [{section}] must be a table")
-        bad = sorted(set(table) - set(keys))
-        if bad:
-            raise ExperimentError(f"{source}: unknown key(s) {bad} in [{section}]; expected {sorted(keys)}")
-        values[section] = {k: _typed(source, f"{section}.{k}", v, keys[k]) for k, v in table.items()}
+    values = read_sections(source, data, _SECTIONS, ExperimentError, also=("design",))
     design = data.get("design", {})
     if not isinstance(design, dict):
         raise ExperimentError(f"{source}: [design] must be a table")

@@ -13,11 +13,17 @@ Built-in profiles: paper (the study's settings) and quick (a few minutes on two 
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from pipeline.cosim.experiment import Experiment, ExperimentError, load_experiment, read_toml, validate
+from pipeline.cosim.experiment import (
+    Experiment,
+    ExperimentError,
+    load_experiment,
+    read_sections,
+    read_toml,
+    validate,
+)
 from pipeline.pso import PSOConfig
 
 PROFILE_DIR = Path(__file__).resolve().parent / "profiles"
@@ -122,27 +128,8 @@ def _sweep_settings(path: Path, sweep: dict) -> dict:
 def load_profile(name_or_path: str | Path, seed: int | None = None, cost: str | None = None) -> Profile:
     """A built-in profile by name or a profile file; `seed` and `cost` override the file's values."""
     path, data = read_toml(name_or_path, PROFILE_DIR, "profile", ProfileError)
-    unknown = sorted(set(data) - set(_KEYS))
-    if unknown:
-        raise ProfileError(f"{path}: unknown section(s) {unknown}; expected {sorted(_KEYS)}")
-    values = {}
-    for section, keys in _KEYS.items():
-        table = data.get(section, {})
-        if not isinstance(table, dict):
-            raise ProfileError(f"{path}: {section} must be a table ([{section}]), got {table!r}")
-        bad = sorted(set(table) - set(keys))
-        if bad:
-            raise ProfileError(f"{path}: unknown key(s) {bad} in [{section}]; expected {sorted(keys)}")
-        for key, kind in keys.items():
-            if key in table:
-                value = table[key]
-                if kind is float and isinstance(value, int) and not isinstance(value, bool):
-                    value = float(value)
-                if not isinstance(value, kind) or isinstance(value, bool):
-                    raise ProfileError(f"{path}: {section}.{key} must be a {kind.__name__}, got {value!r}")
-                if kind is float and not math.isfinite(value):
-                    raise ProfileError(f"{path}: {section}.{key} must be finite, got {value!r}")
-                values[f"{section}.{key}"] = value
+    sections = read_sections(str(path), data, _KEYS, ProfileError)
+    values = {f"{section}.{k}": v for section, table in sections.items() for k, v in table.items()}
     cost = cost if cost is not None else values.get("optimize.cost", "study")
     if cost not in COSTS:
         raise ProfileError(f"{path}: optimize.cost = {cost!r}; expected one of {list(COSTS)}")
