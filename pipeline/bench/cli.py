@@ -19,7 +19,6 @@ Short trials are timed and scaled to 60 s (the cost per step does not depend on 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import resource
 import time
@@ -45,14 +44,9 @@ def register(subparsers) -> None:
 
 
 def _experiment(duration_s: float, **steps):
-    from pipeline.cosim.experiment import load_experiment
+    from pipeline.cosim.experiment import load_experiment, shortened
 
-    x = load_experiment("fsa")
-    sim = dataclasses.replace(x.simulation, **steps) if steps else x.simulation
-    cost = dataclasses.replace(
-        x.cost, window_start_s=min(x.cost.window_start_s, duration_s / 2), window_end_s=duration_s
-    )
-    return dataclasses.replace(x, duration_s=duration_s, simulation=sim, cost=cost)
+    return shortened(load_experiment("fsa"), duration_s, **steps)
 
 
 def naive_loop(fmu_path: Path, duration_s: float) -> float:

@@ -300,6 +300,19 @@ def validate(x: Experiment) -> None:
     )
 
 
+def shortened(experiment: Experiment, duration_s: float, **simulation) -> Experiment:
+    """The experiment run for duration_s, its cost window clipped into it, optionally with other steps."""
+    cost = dataclasses.replace(
+        experiment.cost,
+        window_start_s=min(experiment.cost.window_start_s, duration_s / 2),
+        window_end_s=duration_s,
+    )
+    sim = dataclasses.replace(experiment.simulation, **simulation)
+    shorter = dataclasses.replace(experiment, duration_s=duration_s, cost=cost, simulation=sim)
+    validate(shorter)
+    return shorter
+
+
 def read_toml(
     name_or_path: str | Path, builtin_dir: Path, what: str, error: type[ValueError]
 ) -> tuple[Path, dict]:

@@ -20,11 +20,16 @@ window_end_s = 4.0
 """
 
 
+def simulate(*args) -> int:
+    """`python -m pipeline simulate ARGS`, in this process; the exit status."""
+    return main(["simulate", *map(str, args)])
+
+
 def test_simulate_writes_trajectory_summary_and_figures(plant_fmu, tmp_path):
     exp = tmp_path / "short.toml"
     exp.write_text(SHORT)
     out = tmp_path / "run"
-    assert main(["simulate", "--experiment", str(exp), "--fmu", str(plant_fmu), "--out", str(out)]) == 0
+    assert simulate("--experiment", str(exp), "--fmu", str(plant_fmu), "--out", str(out)) == 0
     with (out / "trajectory.csv").open() as handle:
         rows = list(csv.reader(handle))
     assert tuple(rows[0]) == TRAJECTORY_COLUMNS
@@ -54,18 +59,8 @@ def test_simulate_writes_trajectory_summary_and_figures(plant_fmu, tmp_path):
     params.write_text(json.dumps(summary["parameters"]))
     again = tmp_path / "again"
     assert (
-        main(
-            [
-                "simulate",
-                "--experiment",
-                str(exp),
-                "--fmu",
-                str(plant_fmu),
-                "--params",
-                str(params),
-                "--out",
-                str(again),
-            ]
+        simulate(
+            "--experiment", str(exp), "--fmu", str(plant_fmu), "--params", str(params), "--out", str(again)
         )
         == 0
     )
@@ -75,34 +70,25 @@ def test_simulate_writes_trajectory_summary_and_figures(plant_fmu, tmp_path):
 def test_bad_inputs_exit_with_a_message(plant_fmu, tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text("[experiment]\nduraton_s = 4.0\n")
-    assert (
-        main(["simulate", "--experiment", str(bad), "--fmu", str(plant_fmu), "--out", str(tmp_path / "x")])
-        == 2
-    )
+    assert simulate("--experiment", str(bad), "--fmu", str(plant_fmu), "--out", str(tmp_path / "x")) == 2
     assert "unknown key(s) ['duraton_s'] in [experiment]" in capsys.readouterr().err
     params = tmp_path / "params.json"
     params.write_text(json.dumps({"Kp.I_tonic": 1.0}))
     exp = tmp_path / "short.toml"
     exp.write_text(SHORT)
     assert (
-        main(
-            [
-                "simulate",
-                "--experiment",
-                str(exp),
-                "--fmu",
-                str(plant_fmu),
-                "--params",
-                str(params),
-                "--out",
-                str(tmp_path / "y"),
-            ]
+        simulate(
+            "--experiment",
+            str(exp),
+            "--fmu",
+            str(plant_fmu),
+            "--params",
+            str(params),
+            "--out",
+            str(tmp_path / "y"),
         )
         == 2
     )
     assert "missing" in capsys.readouterr().err
-    assert (
-        main(["simulate", "--experiment", "fsa", "--fmu", str(tmp_path / "none.fmu"), "--out", str(tmp_path)])
-        == 2
-    )
+    assert simulate("--experiment", "fsa", "--fmu", str(tmp_path / "none.fmu"), "--out", str(tmp_path)) == 2
     assert "does not exist" in capsys.readouterr().err
