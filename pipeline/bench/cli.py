@@ -15,7 +15,7 @@ with the machine's load):
   steady state) costs against the batch;
 - workers: a swarm evaluated on 1 and 2 worker processes;
 - Dask: the per-epoch overhead of a local Dask cluster (pipeline.optimize.cluster) against the local
-  pool with as many worker processes, on the paper's swarm with 1 s and 60 s trials (median of 9
+  pool with as many worker processes, on the paper's swarm with 2 s and 60 s trials (median of 9
   alternating epochs);
 - Peterka's protocol (analysis.protocol) on the FSA design through the driven-platform plant: the paper
   profile's PRTS conditions (five amplitudes x 6 cycles x 60.5 s and the 80-state human conditions) on the
@@ -332,8 +332,8 @@ def run(args: argparse.Namespace) -> int:
         f"tolerance {search['fmu_tolerance']:g})"
     )
     add(NAIVE, naive_loop(fmu, 2.0), 1, 1.0)
-    add("fmu path (Python master), P=1", loop_seconds(ClosedLoop, fmu, 1, 3.0), 1, 1.0)
-    add("fmu path (Python master), P=20", loop_seconds(ClosedLoop, fmu, 20, 1.0), 20, 1.0)
+    add("fmu path (Python master), P=1", loop_seconds(ClosedLoop, fmu, 1, 3.0, repeats=1), 1, 1.0)
+    add("fmu path (Python master), P=20", loop_seconds(ClosedLoop, fmu, 20, 2.0, repeats=1), 20, 1.0)
     for label, steps, h in (
         ("default steps", {}, 1.0),
         (search_label, search, search["communication_step_ms"]),
@@ -367,7 +367,7 @@ def run(args: argparse.Namespace) -> int:
         "workers": 2,
         "particles": profile.pso.n_particles,
         "repeats": 9,
-        "epochs": [dask_overhead(fmu, 2, profile.pso.n_particles, t, 9, **search) for t in (1.0, trial)],
+        "epochs": [dask_overhead(fmu, 2, profile.pso.n_particles, t, 9, **search) for t in (2.0, trial)],
     }
     epoch = swarm_seconds(fmu, 2, profile.pso.n_particles, trial, profile.backend, **search)
     epochs = 2 * (profile.pso.n_epochs + 1)
