@@ -58,65 +58,20 @@ RUN := $(BUILD)/pipeline/$(PROFILE)
 PROFILE_FILE := $(firstword $(wildcard pipeline/profiles/$(PROFILE).toml) $(PROFILE))
 PLANT := $(BUILD)/fmu/BlockPerson.fmu
 DRIVEN := $(BUILD)/fmu/BlockPersonDrivenPlatform.fmu
-# make reruns a step when its inputs changed: simulate and frequency replace their earlier results
-# (--force); optimize continues its checkpoints (--resume), and refuses ones from other settings
-SIM := $(PY) -m pipeline simulate --profile $(PROFILE) --fmu $(PLANT) --force
-OPT := $(PY) -m pipeline optimize --profile $(PROFILE) --fmu $(PLANT) --resume
-FREQ := $(PY) -m analysis frequency --profile $(PROFILE) --fmu $(DRIVEN) --force
+# the steps' rules come from the manifest (pipeline/manifest): each target depends on its input files and
+# on the sources whose code computes it; `python -m pipeline step` runs one and records its inputs' digest
+STEPS_MK := $(BUILD)/pipeline/steps.mk
+PIPELINE_SOURCES := $(shell find fmu pipeline analysis -name '*.py' -not -path '*/__pycache__/*')
+$(STEPS_MK): $(PIPELINE_SOURCES) $(STAMP)
+	$(PY) -m pipeline makefile --out $@
+ifneq ($(filter-out help setup clean lint test fmu check-fmu reference bench,$(MAKECMDGOALS)),)
+include $(STEPS_MK)
+endif
+REPORT := $(STEP_report)
 
-$(RUN)/check/accuracy.json: $(FMUS)
-	$(PY) -m fmu check $(FMUS)
-	$(PY) -m fmu accuracy $(PLANT) --out $@
+replicate: $(STEP_replication) ## the replication scorecard of PROFILE (the study's claims, our PSO over its seeds)
 
-$(RUN)/runs/passive/summary.json: $(PLANT) $(PROFILE_FILE) $(RUN)/check/accuracy.json
-	$(SIM) --controller passive --out $(@D)
-
-$(RUN)/runs/fsa/summary.json: $(PLANT) $(PROFILE_FILE) $(RUN)/check/accuracy.json
-	$(SIM) --out $(@D)
-
-$(RUN)/analysis_pre/comparison.json: $(DRIVEN) $(PROFILE_FILE) $(RUN)/check/accuracy.json
-	$(FREQ) --out $(@D)
-
-$(RUN)/opt/stage_tonic.json: $(PLANT) $(PROFILE_FILE) $(RUN)/check/accuracy.json
-	$(OPT) --stage tonic --out $(@D)
-
-$(RUN)/opt/result.json: $(RUN)/opt/stage_tonic.json
-	$(OPT) --stage synapses --out $(@D)
-
-$(RUN)/opt_coactivation/result.json: $(PLANT) $(PROFILE_FILE) $(RUN)/check/accuracy.json
-	$(OPT) --cost coactivation --out $(@D)
-
-$(RUN)/runs/pso/summary.json: $(RUN)/opt/result.json
-	$(SIM) --params $(RUN)/opt/best_params.json --out $(@D)
-
-$(RUN)/runs/pso_coactivation/summary.json: $(RUN)/opt_coactivation/result.json
-	$(SIM) --params $(RUN)/opt_coactivation/best_params.json --out $(@D)
-
-$(RUN)/analysis_post/comparison.json: $(RUN)/opt/result.json $(DRIVEN)
-	$(FREQ) --params $(RUN)/opt/best_params.json --out $(@D)
-
-$(RUN)/analysis_study/comparison.json: $(DRIVEN) $(PROFILE_FILE) $(RUN)/check/accuracy.json
-	$(FREQ) --study-values pso --out $(@D)
-
-$(RUN)/replication/scorecard.json: $(RUN)/opt/result.json
-	$(PY) -m pipeline replicate --profile $(PROFILE) --fmu $(PLANT) --opt $(RUN)/opt --more-seeds $(RUN)/seeds --force --out $(@D)
-
-$(RUN)/screening/sensitivity.json: $(PLANT) $(PROFILE_FILE) $(RUN)/check/accuracy.json
-	$(PY) -m pipeline screen --profile $(PROFILE) --fmu $(PLANT) --force --out $(@D)
-
-$(RUN)/network.svg: $(STAMP)
-	$(PY) -m pipeline network --diagram $@
-
-$(BUILD)/pipeline/report/index.html: $(RUN)/runs/passive/summary.json $(RUN)/runs/fsa/summary.json \
-		$(RUN)/analysis_pre/comparison.json $(RUN)/runs/pso/summary.json $(RUN)/runs/pso_coactivation/summary.json \
-		$(RUN)/analysis_post/comparison.json $(RUN)/analysis_study/comparison.json $(RUN)/network.svg \
-		$(RUN)/replication/scorecard.json \
-		$(RUN)/screening/sensitivity.json
-	$(PY) -m analysis report --run-dir $(RUN) --out $(@D) --results $(BUILD)/pipeline/results.json
-
-replicate: $(RUN)/replication/scorecard.json ## the replication scorecard of PROFILE (the study's claims, our PSO over its seeds)
-
-screen: $(RUN)/screening/sensitivity.json ## the scorecard's sensitivity to the open choices (Morris, Sobol')
+screen: $(STEP_screening) ## the scorecard's sensitivity to the open choices (Morris, Sobol')
 
 search: $(FMUS) ## search the open choices for readings that pass the scorecard (explicit only; slow)
 	$(PY) -m pipeline search --profile $(PROFILE) --fmu $(PLANT) --resume --out $(BUILD)/search/$(PROFILE)
@@ -129,14 +84,14 @@ $(BUILD)/ssp/BalanceStudy.ssp: $(FMUS) $(CONTROLLER_SOURCES) $(SSP_PARAMS)
 
 ssp: $(BUILD)/ssp/BalanceStudy.ssp ## the closed loop as an SSP package (FSA, and PROFILE's PSO designs once optimized)
 
-analysis: $(RUN)/analysis_pre/comparison.json ## pre-PSO analysis: Peterka's protocol, human data, IC fit, linearizations
+analysis: $(STEP_analysis_pre) ## pre-PSO analysis: Peterka's protocol, human data, IC fit, linearizations
 
-pso: $(RUN)/opt/result.json $(RUN)/opt_coactivation/result.json ## both two-stage optimizations of PROFILE
+pso: $(STEP_opt) $(STEP_opt_coactivation) ## both two-stage optimizations of PROFILE
 
-report: $(BUILD)/pipeline/report/index.html ## the report (runs every step it needs)
+report: $(REPORT) ## the report of PROFILE (runs every step it needs)
 
-pipeline: $(BUILD)/pipeline/report/index.html ## run the whole study (PROFILE=paper|quick): build/pipeline/report/index.html
-	@echo "report: $(BUILD)/pipeline/report/index.html, numbers: $(BUILD)/pipeline/results.json"
+pipeline: $(REPORT) ## run the whole study (PROFILE=paper|quick): build/pipeline/PROFILE/report/index.html
+	@echo "report: $(REPORT), numbers: $(RUN)/results.json"
 
 bench: $(FMUS) ## benchmark the evaluation paths, Peterka's protocol and the paper PSO (build/bench/results.json)
 	$(PY) -m pipeline bench --fmu $(PLANT) --driven-fmu $(DRIVEN) --out $(BUILD)/bench/results.json --full

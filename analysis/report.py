@@ -1,7 +1,8 @@
 """The pipeline's report: one self-contained HTML page and results.json with the headline numbers.
 
-It reads what the pipeline's steps wrote into a run directory (nothing is recomputed here except the
-figures, which are drawn from the recorded data):
+It reads what the pipeline's steps wrote into a run directory, each step's folder as the manifest
+(pipeline.manifest) lays it out (nothing is recomputed here except the figures, which are drawn from the
+recorded data), and whether each result is current for today's inputs:
 
     runs/{passive,fsa,pso,pso_coactivation}/   trajectory.csv, summary.json      (python -m pipeline simulate)
     opt/, opt_coactivation/                    result.json, history.csv, tables  (python -m pipeline optimize)
@@ -34,6 +35,7 @@ import numpy as np  # noqa: E402
 
 from pipeline.cosim.runfiles import write_json  # noqa: E402
 from pipeline.files import atomic_write_text  # noqa: E402
+from pipeline.manifest import STEPS, folder, status  # noqa: E402
 
 from . import report_replication  # noqa: E402
 from .report_frequency import FrequencyReport, frequency_report  # noqa: E402
@@ -214,34 +216,42 @@ code{background:#f4f4f4;padding:0 .2em}.pass{color:#176b2c}.fail{color:#b00020}
 def build_report(run_dir: Path, out_dir: Path, results_path: Path) -> dict:
     """Write out_dir/index.html and results_path from the pipeline's run directory."""
     started = time.perf_counter()
-    summaries = {n: _read_json(run_dir / "runs" / n / "summary.json") for n in RUNS}
-    trajectories = {n: _read_csv(run_dir / "runs" / n / "trajectory.csv") for n in RUNS}
+    steps = {s.name: folder(run_dir, s.name) for s in STEPS}
+    summaries = {n: _read_json(steps[n] / "summary.json") for n in RUNS}
+    trajectories = {n: _read_csv(steps[n] / "trajectory.csv") for n in RUNS}
     optimizations = {
-        "study cost": _read_json(run_dir / "opt" / "result.json"),
-        "co-activation cost": _read_json(run_dir / "opt_coactivation" / "result.json"),
+        "study cost": _read_json(steps["opt"] / "result.json"),
+        "co-activation cost": _read_json(steps["opt_coactivation"] / "result.json"),
     }
     histories = {
-        "study cost": _history(run_dir / "opt" / "history.csv"),
-        "co-activation cost": _history(run_dir / "opt_coactivation" / "history.csv"),
+        "study cost": _history(steps["opt"] / "history.csv"),
+        "co-activation cost": _history(steps["opt_coactivation"] / "history.csv"),
     }
-    cmp_pre = _read_json(run_dir / "analysis_pre" / "comparison.json")
-    cmp_post = _read_json(run_dir / "analysis_post" / "comparison.json")
+    cmp_pre = _read_json(steps["analysis_pre"] / "comparison.json")
+    cmp_post = _read_json(steps["analysis_post"] / "comparison.json")
     try:
         frequency = frequency_report(
             {
-                "FSA design": run_dir / "analysis_pre",
-                "FSA + PSO": run_dir / "analysis_post",
-                "study's PSO values": run_dir / "analysis_study",
+                "FSA design": steps["analysis_pre"],
+                "FSA + PSO": steps["analysis_post"],
+                "study's PSO values": steps["analysis_study"],
             }
         )
     except FileNotFoundError as exc:
         raise ReportError(str(exc)) from exc
-    accuracy = _read_json(run_dir / "check" / "accuracy.json")
-    diagram = (run_dir / "network.svg").read_text() if (run_dir / "network.svg").is_file() else None
+    accuracy = _read_json(steps["check"] / "accuracy.json")
+    network_svg = steps["network"] / "network.svg"
+    diagram = network_svg.read_text() if network_svg.is_file() else None
     if diagram is None:
-        raise ReportError(f"{run_dir / 'network.svg'} is missing; run `python -m pipeline network --diagram`")
+        raise ReportError(f"{network_svg} is missing; run `python -m pipeline network --diagram`")
     tables = {
-        name: _read_csv_rows(run_dir / "opt" / f"{name}.csv") for name in ("table1_tonic", "table2_synapses")
+        name: _read_csv_rows(steps["opt"] / f"{name}.csv") for name in ("table1_tonic", "table2_synapses")
+    }
+    # the report's own step is running: its inputs are the others' results
+    freshness = {
+        s.name: dict(zip(("state", "why"), status(run_dir, s.name), strict=True))
+        for s in STEPS
+        if s.name != "report"
     }
     profile = optimizations["study cost"]["profile"]
 
@@ -396,6 +406,10 @@ fitted to the SNS (docs/analysis.md, docs/peterka.md).</p>
             ],
         )
     }
+<h3>Results and their inputs</h3>
+<p>Each step records the digest of its inputs (files and sources) beside its results
+(<code>python -m pipeline status</code>); a stale result was made from inputs that have changed since.</p>
+{_table(["step", "state", "why"], [[k, v["state"], html.escape(v["why"])] for k, v in freshness.items()])}
 <h3>Step durations</h3>
 {_table(["step", "wall time"], [[k, _fmt(v, "{:.1f}")] for k, v in step_times.items()])}
 <h3>FMU accuracy against its CVODES reference</h3>
@@ -427,6 +441,7 @@ fitted to the SNS (docs/analysis.md, docs/peterka.md).</p>
         "frequency_response": frequency.results,
         "wall_times_s": step_times | {"report (s)": time.perf_counter() - started},
         "provenance": {
+            "steps": freshness,
             "fmu": fmu_input,
             "versions": versions,
             "pso_seed": optimizations["study cost"]["seed"],

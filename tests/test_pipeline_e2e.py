@@ -1,4 +1,5 @@
-"""End to end: `make pipeline PROFILE=quick` in a fresh build directory produces every artifact."""
+"""End to end: `make pipeline PROFILE=quick` in a fresh build directory produces every artifact the manifest
+(pipeline.manifest) lists, each recorded as current, and the per-profile report."""
 
 from __future__ import annotations
 
@@ -8,6 +9,8 @@ import re
 import subprocess
 import sys
 from pathlib import Path
+
+from pipeline.manifest import STEPS, Layout, status
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -28,46 +31,16 @@ def test_quick_pipeline_produces_every_artifact(tmp_path):
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     assert "Warning" not in done.stderr, done.stderr  # e.g. numpy's "invalid value encountered in subtract"
 
-    run = build / "pipeline" / "quick"
-    for path in [
-        build / "fmu" / "BlockPerson.fmu",
-        run / "check" / "accuracy.json",
-        *[
-            run / "runs" / n / f
-            for n in ("passive", "fsa", "pso", "pso_coactivation")
-            for f in ("trajectory.csv", "summary.json", "orientation.png", "tensions.svg")
-        ],
-        *[
-            run / d / f
-            for d in ("analysis_pre", "analysis_post", "analysis_study")
-            for f in (
-                "frf.csv",
-                "protocol.json",
-                "icfit.json",
-                "human_comparison.json",
-                "peterka.json",
-                "linearization.json",
-                "comparison.json",
-                "bode_human.svg",
-                "bode_amplitudes.png",
-            )
-        ],
-        *[
-            run / d / f
-            for d in ("opt", "opt_coactivation")
-            for f in (
-                "result.json",
-                "history.csv",
-                "best_params.json",
-                "table1_tonic.md",
-                "table2_synapses.csv",
-            )
-        ],
-        run / "network.svg",
-    ]:
-        assert path.is_file() and path.stat().st_size > 0, path
+    layout = Layout(build, "quick")
+    run = layout.run
+    assert (build / "fmu" / "BlockPerson.fmu").is_file()
+    for step in STEPS:  # every step's files, and its record of its inputs, which are today's
+        for name in step.files:
+            path = layout.folder(step.name) / name
+            assert path.is_file() and path.stat().st_size > 0, path
+        assert status(run, step.name)[0] == "current", (step.name, status(run, step.name))
 
-    page = (build / "pipeline" / "report" / "index.html").read_text()
+    page = layout.target("report").read_text()
     for heading in (
         "Fig. 3",
         "Fig. 4",
@@ -86,7 +59,10 @@ def test_quick_pipeline_produces_every_artifact(tmp_path):
     assert "our SNS if it were a subject" in page and "inside the human mean" in page
     assert not re.search(r"""(src|href)=["']https?://""", page)  # self-contained: nothing is fetched
 
-    results = json.loads((build / "pipeline" / "results.json").read_text())
+    results = json.loads((run / "results.json").read_text())
+    assert {k: v["state"] for k, v in results["provenance"]["steps"].items()} == {
+        s.name: "current" for s in STEPS if s.name != "report"
+    }
     runs = results["runs"]
     assert runs["passive"]["max_abs_ankle_angle_deg"] > 7.5  # slumped onto a stop
     assert runs["fsa"]["max_abs_ankle_angle_deg"] < 4.0  # the FSA design keeps the body off the stops

@@ -1,0 +1,422 @@
+"""The pipeline's manifest: every step of the study, what it reads and what it writes, in one place.
+
+A step is one command (``python -m pipeline simulate ...``, ``python -m analysis frequency ...``) that
+writes one folder of a run directory (``build/pipeline/<profile>/``). Its inputs are
+
+- **files**: the plant FMUs, the profile's TOML file and the results of the steps it follows, and
+- **sources**: every project module its command imports, followed transitively through the imports of
+  the fmu, pipeline and analysis packages (including imports inside functions), and the data files that
+  ship beside those modules (experiment TOMLs, readings.toml, closed_loop.c, the Modelica library, the
+  human data). The built-in profiles are not among them: the profile a run uses is an input file.
+
+Three readers use this one description:
+
+- ``make``: ``python -m pipeline makefile`` writes the rules (each target depends on its files and its
+  sources, so editing ``pipeline/cosim/cost.py`` or an experiment TOML reruns what it feeds);
+- ``python -m pipeline step NAME`` runs one step and records the digest of its inputs beside its results
+  (``<folder>/inputs-NAME.json``), so that ``python -m pipeline status`` and the report can tell a current
+  result from a stale one without make;
+- the report and the end-to-end test, which find each step's folder and files here.
+"""
+
+from __future__ import annotations
+
+import ast
+import hashlib
+import json
+import sys
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+
+from pipeline.profile import PROFILE_DIR
+from pipeline.provenance import file_sha256
+
+#: the installed (or checked-out) project: the parent of the fmu, pipeline and analysis packages
+PROJECT_ROOT = Path(__file__).resolve().parent.parent.parent
+PACKAGES = ("fmu", "pipeline", "analysis")
+#: the kinds of file beside a module that its code reads
+DATA_SUFFIXES = (".toml", ".c", ".h", ".mo", ".order", ".csv", ".json", ".md")
+#: folders of data that are not sources: a run names its profile, an input file of every step
+NOT_SOURCES = (PROFILE_DIR,)
+#: the plant FMUs: build/fmu/<model>.fmu
+PLANT_MODEL = "BlockPerson"
+DRIVEN_MODEL = "BlockPersonDrivenPlatform"
+
+
+class ManifestError(ValueError):
+    """A step, a layout or a record that the manifest does not know."""
+
+
+@dataclass(frozen=True)
+class Step:
+    """One step of the pipeline.
+
+    name: the step's name (``python -m pipeline step NAME``);
+    folder: the folder it writes, relative to the run directory;
+    target: the file, in ``folder``, whose presence means the step completed (make's target);
+    module: the module run with ``python -m`` (``pipeline``, ``analysis`` or ``fmu``);
+    commands: the argument lists, with ``{profile}``, ``{plant}``, ``{driven}``, ``{run}`` and ``{out}``
+      (the folder) standing for the run's values, and ``{fmus}`` for both plant FMUs;
+    entry: the modules whose code the commands run (the start of the sources' import closure);
+    fmus: the plant FMUs it reads (``plant``, ``driven``);
+    profile: whether it reads the profile;
+    after: the steps whose results it reads;
+    products: the files it writes into its folder, beside ``target``.
+    """
+
+    name: str
+    folder: str
+    target: str
+    module: str
+    commands: tuple[tuple[str, ...], ...]
+    entry: tuple[str, ...]
+    fmus: tuple[str, ...] = ()
+    profile: bool = True
+    after: tuple[str, ...] = ()
+    products: tuple[str, ...] = ()
+
+    @property
+    def files(self) -> tuple[str, ...]:
+        """Every file the step leaves in its folder: the target and the products."""
+        return (self.target, *self.products)
+
+
+_RUN_FILES = ("trajectory.csv", "summary.json", "orientation.png", "tensions.svg")
+_FREQUENCY_FILES = (
+    "frf.csv",
+    "protocol.json",
+    "icfit.json",
+    "human_comparison.json",
+    "peterka.json",
+    "linearization.json",
+    "bode_human.svg",
+    "bode_amplitudes.png",
+)
+_OPTIMIZE_FILES = ("history.csv", "best_params.json", "table1_tonic.md", "table2_synapses.csv")
+_SIMULATE = ("simulate", "--profile", "{profile}", "--fmu", "{plant}", "--force", "--out", "{out}")
+_FREQUENCY = ("frequency", "--profile", "{profile}", "--fmu", "{driven}", "--force", "--out", "{out}")
+_OPTIMIZE = ("optimize", "--profile", "{profile}", "--fmu", "{plant}", "--resume", "--out", "{out}")
+_SIMULATE_ENTRY = ("pipeline.cli", "pipeline.cosim.cli")
+_FREQUENCY_ENTRY = ("analysis.__main__", "analysis.report_frequency")
+_OPTIMIZE_ENTRY = ("pipeline.cli", "pipeline.optimize.cli")
+
+
+def _simulation(name: str, *extra: str, after: tuple[str, ...] = ("check",)) -> Step:
+    return Step(
+        name, f"runs/{name}", "summary.json", "pipeline", ((*_SIMULATE, *extra),), _SIMULATE_ENTRY,
+        fmus=("plant",), after=after, products=tuple(f for f in _RUN_FILES if f != "summary.json"),
+    )  # fmt: skip
+
+
+def _frequency(name: str, *extra: str, after: tuple[str, ...] = ("check",)) -> Step:
+    return Step(
+        name, name, "comparison.json", "analysis", ((*_FREQUENCY, *extra),), _FREQUENCY_ENTRY,
+        fmus=("driven",), after=after, products=_FREQUENCY_FILES,
+    )  # fmt: skip
+
+
+#: the steps in an order in which they can run
+STEPS: tuple[Step, ...] = (
+    Step(
+        "check", "check", "accuracy.json", "fmu",
+        (("check", "{fmus}"), ("accuracy", "{plant}", "--out", "{out}/accuracy.json")),
+        ("fmu.__main__",), fmus=("plant", "driven"), profile=False,
+    ),
+    _simulation("passive", "--controller", "passive"),
+    _simulation("fsa"),
+    _frequency("analysis_pre"),
+    Step(
+        "opt_tonic", "opt", "stage_tonic.json", "pipeline", ((*_OPTIMIZE, "--stage", "tonic"),),
+        _OPTIMIZE_ENTRY, fmus=("plant",), after=("check",),
+    ),
+    Step(
+        "opt", "opt", "result.json", "pipeline", ((*_OPTIMIZE, "--stage", "synapses"),), _OPTIMIZE_ENTRY,
+        fmus=("plant",), after=("opt_tonic",), products=_OPTIMIZE_FILES,
+    ),
+    Step(
+        "opt_coactivation", "opt_coactivation", "result.json", "pipeline",
+        ((*_OPTIMIZE, "--cost", "coactivation"),), _OPTIMIZE_ENTRY, fmus=("plant",), after=("check",),
+        products=_OPTIMIZE_FILES,
+    ),
+    _simulation("pso", "--params", "{run}/opt/best_params.json", after=("opt",)),
+    _simulation("pso_coactivation", "--params", "{run}/opt_coactivation/best_params.json",
+                after=("opt_coactivation",)),
+    _frequency("analysis_post", "--params", "{run}/opt/best_params.json", after=("opt",)),
+    _frequency("analysis_study", "--study-values", "pso"),
+    Step(
+        "replication", "replication", "scorecard.json", "pipeline",
+        (("replicate", "--profile", "{profile}", "--fmu", "{plant}", "--opt", "{run}/opt",
+          "--more-seeds", "{run}/seeds", "--force", "--out", "{out}"),),
+        ("pipeline.cli", "pipeline.replication.cli"), fmus=("plant",), after=("opt",),
+        products=("scorecard.md",),
+    ),
+    Step(
+        "screening", "screening", "sensitivity.json", "pipeline",
+        (("screen", "--profile", "{profile}", "--fmu", "{plant}", "--force", "--out", "{out}"),),
+        ("pipeline.cli", "pipeline.replication.cli"), fmus=("plant",), after=("check",),
+        products=("sensitivity.md",),
+    ),
+    Step(
+        "network", ".", "network.svg", "pipeline", (("network", "--diagram", "{out}/network.svg"),),
+        ("pipeline.cli", "pipeline.sns.cli"), profile=False,
+    ),
+    Step(
+        "report", "report", "index.html", "analysis",
+        (("report", "--run-dir", "{run}", "--out", "{out}", "--results", "{run}/results.json"),),
+        ("analysis.__main__", "analysis.report"), profile=False,
+        after=("passive", "fsa", "analysis_pre", "pso", "pso_coactivation", "analysis_post",
+               "analysis_study", "network", "replication", "screening"),
+    ),
+)  # fmt: skip
+BY_NAME = {s.name: s for s in STEPS}
+
+
+def step(name: str) -> Step:
+    try:
+        return BY_NAME[name]
+    except KeyError:
+        raise ManifestError(f"no pipeline step {name!r}; the steps are {', '.join(BY_NAME)}") from None
+
+
+def folder(run: Path, name: str) -> Path:
+    """The folder a step writes in a run directory."""
+    return Path(run) / step(name).folder
+
+
+def target(run: Path, name: str) -> Path:
+    """The file whose presence means the step completed."""
+    return folder(run, name) / step(name).target
+
+
+def record_path(run: Path, name: str) -> Path:
+    """Where a step's record of its inputs lies, beside its results."""
+    return folder(run, name) / f"inputs-{name}.json"
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Where a run of a profile lives under a build directory, as the Makefile lays it out."""
+
+    build: Path
+    profile: str  # a built-in profile's name or a profile TOML file
+
+    @property
+    def run(self) -> Path:
+        return self.build / "pipeline" / self.profile.lstrip("/")  # as the Makefile's RUN
+
+    @property
+    def profile_file(self) -> Path:
+        builtin = PROFILE_DIR / f"{self.profile}.toml"
+        return builtin if builtin.is_file() else Path(self.profile)
+
+    def fmu(self, which: str) -> Path:
+        return self.build / "fmu" / f"{PLANT_MODEL if which == 'plant' else DRIVEN_MODEL}.fmu"
+
+    def folder(self, name: str) -> Path:
+        return folder(self.run, name)
+
+    def target(self, name: str) -> Path:
+        return target(self.run, name)
+
+    def digest(self, name: str) -> dict:
+        return inputs_digest(name, self.input_files(name))
+
+    def input_files(self, name: str) -> dict[str, Path]:
+        """The step's input files by role: fmu:<which>, profile, and the targets of the steps it follows."""
+        s = step(name)
+        files = {f"fmu:{which}": self.fmu(which) for which in s.fmus}
+        if s.profile:
+            files["profile"] = self.profile_file
+        files.update({f"step:{before}": self.target(before) for before in s.after})
+        return files
+
+    def argv(self, name: str) -> list[list[str]]:
+        """The step's commands, each a full argument list for this interpreter."""
+        s = step(name)
+        values = {
+            "profile": self.profile,
+            "plant": str(self.fmu("plant")),
+            "driven": str(self.fmu("driven")),
+            "run": str(self.run),
+            "out": str(self.folder(name)),
+        }
+        commands = []
+        for command in s.commands:
+            args = []
+            for arg in command:
+                if arg == "{fmus}":
+                    args += [values["plant"], values["driven"]]
+                else:
+                    args.append(arg.format(**values))
+            commands.append([sys.executable, "-m", s.module, *args])
+        return commands
+
+
+# ---- sources: the import closure of a step's entry modules -------------------------------------------
+
+
+def _module_file(name: str) -> Path | None:
+    parts = name.split(".")
+    if parts[0] not in PACKAGES:
+        return None
+    base = PROJECT_ROOT.joinpath(*parts)
+    for candidate in (base / "__init__.py", base.with_suffix(".py")):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def _module_name(path: Path) -> str:
+    parts = path.relative_to(PROJECT_ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+@cache
+def _imports(path: Path) -> frozenset[str]:
+    """The project modules a source file imports anywhere in it (also inside functions)."""
+    name = _module_name(path)
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            found.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                origin = ".".join(base + ([node.module] if node.module else []))
+            else:
+                origin = node.module or ""
+            found.add(origin)
+            found.update(f"{origin}.{alias.name}" for alias in node.names)  # submodules among the names
+    return frozenset(m for m in found if _module_file(m) is not None)
+
+
+def _with_parents(name: str) -> list[str]:
+    parts = name.split(".")
+    return [".".join(parts[: i + 1]) for i in range(len(parts))]
+
+
+def module_closure(entry: tuple[str, ...]) -> list[Path]:
+    """The source files of the entry modules and of every project module they import, transitively
+    (a module's packages' __init__ files included: importing a module runs them)."""
+    todo = [p for name in entry for p in _with_parents(name)]
+    seen: dict[str, Path] = {}
+    while todo:
+        name = todo.pop()
+        if name in seen:
+            continue
+        path = _module_file(name)
+        if path is None:
+            raise ManifestError(f"the manifest names {name!r}, which is not a module of {PACKAGES}")
+        seen[name] = path
+        for imported in _imports(path):
+            todo.extend(_with_parents(imported))
+    return sorted(seen.values())
+
+
+def _data_files(folder: Path) -> list[Path]:
+    """Data files in a package folder and in its non-package subfolders (experiments/, c/, data/, ...)."""
+    found = []
+    for path in sorted(folder.iterdir()):
+        if path.is_dir():
+            if (
+                path.name != "__pycache__"
+                and not (path / "__init__.py").is_file()
+                and path not in NOT_SOURCES
+            ):
+                found += [p for p in sorted(path.rglob("*")) if p.is_file() and "__pycache__" not in p.parts]
+        elif path.suffix in DATA_SUFFIXES:
+            found.append(path)
+    return [p for p in found if p.suffix in DATA_SUFFIXES]
+
+
+@cache
+def sources(name: str) -> tuple[Path, ...]:
+    """The source and data files whose contents can change the step's results."""
+    modules = module_closure(step(name).entry)
+    data = {d for folder in {m.parent for m in modules} for d in _data_files(folder)}
+    return tuple(sorted(set(modules) | data))
+
+
+# ---- digests and records ------------------------------------------------------------------------------
+
+
+def inputs_digest(name: str, files: dict[str, Path]) -> dict:
+    """The digest of a step's inputs: its commands, its input files (by role, e.g. "fmu:plant", with their
+    paths) and its sources (by path inside the project), each hashed by content, and one sha256 over the
+    commands and the contents (not the files' paths: a moved build directory stays current)."""
+    missing = [str(p) for p in files.values() if not Path(p).is_file()]
+    if missing:
+        raise ManifestError(f"step {name!r} needs {', '.join(missing)}, which do not exist")
+    hashed = {
+        role: {"path": str(Path(p).resolve()), "sha256": file_sha256(Path(p))} for role, p in files.items()
+    }
+    code = {str(p.relative_to(PROJECT_ROOT)): file_sha256(p) for p in sources(name)}
+    contents = {role: f["sha256"] for role, f in hashed.items()}
+    total = hashlib.sha256(json.dumps([step(name).commands, contents, code], sort_keys=True).encode())
+    return {"step": name, "sha256": total.hexdigest(), "files": hashed, "sources": code}
+
+
+def write_record(run: Path, name: str, digest: dict) -> Path:
+    from pipeline.files import atomic_write_text
+
+    path = record_path(run, name)
+    atomic_write_text(path, json.dumps(digest, indent=1, sort_keys=True) + "\n")
+    return path
+
+
+def status(run: Path, name: str) -> tuple[str, str]:
+    """(state, why) of a step's result in a run directory: "current" (its recorded inputs are today's),
+    "stale", "missing" (no result) or "unrecorded" (a result not made by ``python -m pipeline step``).
+    Only the result's own record is read, so this works on any copy of a run directory."""
+    if not target(run, name).is_file():
+        return "missing", f"{target(run, name)} does not exist"
+    path = record_path(run, name)
+    if not path.is_file():
+        return "unrecorded", f"{path} does not exist (not made by `python -m pipeline step`)"
+    recorded = json.loads(path.read_text())
+    try:
+        now = inputs_digest(name, {role: Path(f["path"]) for role, f in recorded["files"].items()})
+    except ManifestError as exc:
+        return "stale", str(exc)
+    if recorded["sha256"] == now["sha256"]:
+        return "current", "its inputs are those it was made from"
+    changed = [f"input {role}" for role in now["files"] if recorded["files"][role] != now["files"][role]]
+    changed += [
+        f"source {key}"
+        for key in sorted(set(recorded["sources"]) | set(now["sources"]))
+        if recorded["sources"].get(key) != now["sources"].get(key)
+    ]
+    return "stale", "changed: " + (", ".join(changed) if changed else "its commands")
+
+
+# ---- make ---------------------------------------------------------------------------------------------
+
+
+def makefile() -> str:
+    """Make rules for every step, in terms of the Makefile's BUILD, RUN, PROFILE, PROFILE_FILE, PLANT,
+    DRIVEN and PY; STEP_<name> names each step's target."""
+    fmu_vars = {"plant": "$(PLANT)", "driven": "$(DRIVEN)"}
+
+    def target(name: str) -> str:
+        s = step(name)
+        folder = "" if s.folder == "." else f"/{s.folder}"
+        return f"$(RUN){folder}/{s.target}"
+
+    lines = [
+        "# Written by `python -m pipeline makefile` from pipeline/manifest; do not edit.",
+        "",
+    ]
+    for s in STEPS:
+        prerequisites = [fmu_vars[f] for f in s.fmus]
+        prerequisites += ["$(PROFILE_FILE)"] if s.profile else []
+        prerequisites += [target(before) for before in s.after]
+        prerequisites += [str(p.relative_to(PROJECT_ROOT)) for p in sources(s.name)]
+        lines += [
+            f"STEP_{s.name} := {target(s.name)}",
+            f"{target(s.name)}: " + " \\\n\t\t".join(prerequisites),
+            f"\t$(PY) -m pipeline step {s.name} --profile $(PROFILE) --build $(BUILD)",
+            "",
+        ]
+    return "\n".join(lines)

@@ -1,0 +1,68 @@
+"""``python -m pipeline step | status | makefile``: run the pipeline's steps from the manifest.
+
+    python -m pipeline step fsa --profile quick [--build build]   # run one step, record its inputs' digest
+    python -m pipeline status --profile quick [--build build]     # which results are current, which stale
+    python -m pipeline makefile --out build/pipeline/steps.mk      # the make rules of every step
+
+See :mod:`pipeline.manifest`. ``make pipeline`` uses all three.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+from pathlib import Path
+
+from pipeline.files import atomic_write_text
+from pipeline.manifest import BY_NAME, STEPS, Layout, ManifestError, makefile, status, write_record
+
+
+def _layout_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--profile", required=True, help="the profile of the run (paper, quick, FILE.toml)")
+    p.add_argument("--build", type=Path, default=Path("build"), help="the build directory (default: build)")
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("step", help="run one step of the pipeline and record the digest of its inputs")
+    p.add_argument("name", choices=list(BY_NAME), help="the step")
+    _layout_options(p)
+    p.set_defaults(func=_step)
+    s = subparsers.add_parser("status", help="which results of a run are current, stale or missing")
+    _layout_options(s)
+    s.add_argument("--check", action="store_true", help="exit with status 1 if any result is not current")
+    s.set_defaults(func=_status)
+    m = subparsers.add_parser("makefile", help="write the make rules of the pipeline's steps")
+    m.add_argument("--out", type=Path, required=True, help="the makefile to write")
+    m.set_defaults(func=_makefile)
+
+
+def _step(args) -> int:
+    layout = Layout(args.build, args.profile)
+    # the digest is taken before the step runs: an input edited while it runs leaves the result stale
+    digest = layout.digest(args.name)
+    for argv in layout.argv(args.name):
+        print(" ".join(argv[1:]), flush=True)
+        done = subprocess.run(argv)
+        if done.returncode != 0:
+            return done.returncode
+    if not layout.target(args.name).is_file():
+        raise ManifestError(f"step {args.name!r} finished without writing {layout.target(args.name)}")
+    write_record(layout.run, args.name, digest)
+    return 0
+
+
+def _status(args) -> int:
+    layout = Layout(args.build, args.profile)
+    current = True
+    for s in STEPS:
+        state, why = status(layout.run, s.name)
+        current &= state == "current"
+        print(f"{s.name:18} {state:10} {why}")
+    return 0 if current or not args.check else 1
+
+
+def _makefile(args) -> int:
+    atomic_write_text(args.out, makefile())
+    print(f"wrote {args.out}", file=sys.stderr)
+    return 0

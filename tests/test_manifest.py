@@ -1,0 +1,160 @@
+"""The pipeline's manifest: make reruns what an edited source or experiment feeds, each profile has its own
+report, and a result's record of its inputs tells current from stale without make."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from pipeline import manifest
+from pipeline.manifest import STEPS, Layout, inputs_digest, record_path, status, write_record
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _paths(step_name: str) -> set[str]:
+    return {str(p.relative_to(REPO)) for p in manifest.sources(step_name)}
+
+
+def test_sources_follow_the_imports_of_each_step():
+    fsa = _paths("fsa")
+    # the cost, the network design, the experiments and the compiled loop's C feed a co-simulation
+    for path in (
+        "pipeline/cosim/cost.py",
+        "pipeline/sns/balance.py",
+        "pipeline/cosim/experiments/fsa.toml",
+        "pipeline/cosim/experiments/fsa_quick.toml",
+        "pipeline/cosim/readings.toml",
+        "pipeline/cosim/c/closed_loop.c",
+        "pipeline/profile.py",
+    ):
+        assert path in fsa, path
+    assert not any(p.startswith("analysis/") for p in fsa)  # the pipeline layer does not use analysis
+    assert not any(p.startswith("pipeline/profiles/") for p in fsa)  # the run's profile is an input file
+    frequency = _paths("analysis_pre")
+    assert "analysis/peterka.py" in frequency
+    assert any(p.startswith("analysis/data/") and p.endswith(".csv") for p in frequency)
+    # the wiring diagram is drawn from the network alone
+    network = _paths("network")
+    assert "pipeline/sns/diagram.py" in network and "pipeline/cosim/cost.py" not in network
+
+
+def _fake_complete_run(build: Path, profile: str) -> None:
+    """Every FMU, step result and record of a run, newer than every source (as after a complete make)."""
+    layout = Layout(build, profile)
+    files = [build / "fmu" / f"{m}.fmu" for m in ("BlockPerson", "BlockPersonDrivenPlatform")]
+    files += [layout.target(s.name) for s in STEPS]
+    future = time.time() + 3600
+    for path in files:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text("{}")
+        os.utime(path, (future, future))
+
+
+def _make(build: Path, *extra: str, profile: str = "quick") -> list[str]:
+    """The steps `make -n pipeline` would run."""
+    stamp = build / "environment-ready"
+    stamp.touch()
+    command = ["make", "-n", "pipeline", f"PROFILE={profile}", f"BUILD={build}", f"PY={sys.executable}"]
+    done = subprocess.run(
+        [*command, f"STAMP={stamp}", *extra], cwd=REPO, capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
+    return [line.split(" step ")[1].split()[0] for line in done.stdout.splitlines() if " step " in line]
+
+
+@pytest.mark.parametrize(
+    ("edited", "reruns", "keeps"),
+    [
+        ("pipeline/cosim/cost.py", {"fsa", "passive", "opt", "pso", "analysis_pre", "report"}, {"network"}),
+        ("pipeline/sns/balance.py", {"fsa", "opt", "network", "report"}, set()),
+        ("pipeline/cosim/experiments/fsa.toml", {"fsa", "opt_coactivation", "replication", "report"}, set()),
+        ("analysis/peterka.py", {"analysis_pre", "analysis_post", "report"}, {"fsa", "opt", "network"}),
+        ("pipeline/profiles/quick.toml", {"fsa", "opt", "analysis_pre"}, {"network", "check"}),
+    ],
+)
+def test_make_reruns_what_an_edited_file_feeds(tmp_path, edited, reruns, keeps):
+    build = tmp_path / "build"
+    _fake_complete_run(build, "quick")
+    assert _make(build) == []  # a complete run is up to date
+    steps = set(_make(build, f"--what-if={edited}"))  # as if `edited` had just changed
+    assert reruns <= steps, (edited, steps)
+    assert not keeps & steps, (edited, steps)
+
+
+def test_each_profile_has_its_own_report(tmp_path):
+    build = tmp_path / "build"
+    _fake_complete_run(build, "quick")
+    assert _make(build, profile="quick") == []
+    assert "report" in _make(build, profile="paper")  # the quick run's report is not the paper run's
+    assert Layout(build, "quick").target("report") == build / "pipeline" / "quick" / "report" / "index.html"
+    report = manifest.step("report")
+    assert "{run}/results.json" in report.commands[0]  # results.json beside the report, per profile
+
+
+def test_a_record_tells_current_from_stale(tmp_path, monkeypatch):
+    run = tmp_path / "run"
+    inputs = {"fmu:plant": tmp_path / "plant.fmu", "profile": tmp_path / "p.toml", "step:opt": tmp_path / "r"}
+    for path in inputs.values():
+        path.write_text("one")
+    source = tmp_path / "project" / "pipeline" / "cost.py"
+    source.parent.mkdir(parents=True)
+    source.write_text("WEIGHT = 1\n")
+    monkeypatch.setattr(manifest, "PROJECT_ROOT", tmp_path / "project")
+    monkeypatch.setattr(manifest, "sources", lambda name: (source,))
+
+    assert status(run, "pso")[0] == "missing"
+    target = manifest.target(run, "pso")
+    target.parent.mkdir(parents=True)
+    target.write_text("{}")
+    assert status(run, "pso")[0] == "unrecorded"
+    write_record(run, "pso", inputs_digest("pso", inputs))
+    assert status(run, "pso") == ("current", "its inputs are those it was made from")
+
+    inputs["step:opt"].write_text("two")  # an earlier step's result changed
+    assert status(run, "pso") == ("stale", "changed: input step:opt")
+    inputs["step:opt"].write_text("one")
+    assert status(run, "pso")[0] == "current"
+    source.write_text("WEIGHT = 2\n")  # the code changed
+    assert status(run, "pso") == ("stale", "changed: source pipeline/cost.py")
+    source.write_text("WEIGHT = 1\n")
+    inputs["fmu:plant"].unlink()
+    state, why = status(run, "pso")
+    assert state == "stale" and str(inputs["fmu:plant"]) in why
+    assert record_path(run, "pso").parent == target.parent  # the record lies beside the result
+
+
+def test_a_step_records_its_inputs_and_status_reads_them(tmp_path):
+    build = tmp_path / "build"
+    command = [sys.executable, "-m", "pipeline"]
+    done = subprocess.run(
+        [*command, "step", "network", "--profile", "quick", "--build", str(build)],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    run = Layout(build, "quick").run
+    assert (run / "network.svg").stat().st_size > 0
+    assert status(run, "network")[0] == "current"
+    checked = subprocess.run(
+        [*command, "status", "--profile", "quick", "--build", str(build), "--check"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert checked.returncode == 1  # the other steps are missing
+    lines = dict(line.split(None, 1) for line in checked.stdout.splitlines())
+    assert lines["network"].startswith("current") and lines["fsa"].startswith("missing")
+
+
+def test_an_unknown_step_is_named():
+    with pytest.raises(manifest.ManifestError, match="no pipeline step 'fsa2'; the steps are check, passive"):
+        manifest.step("fsa2")
