@@ -3,8 +3,8 @@
     python -m analysis frequency [--params FILE.json | --study-values pso] [--reading NAME]
                                  [--experiment fsa | --profile quick] [--amplitudes-deg 0.5 1 2]
                                  [--cycles 6] [--fmu DRIVEN.fmu] --out DIR
-    python -m analysis report --run-dir build/pipeline/quick --out build/pipeline/report
-                              --results build/pipeline/results.json
+    python -m analysis report --run-dir build/pipeline/quick --out build/pipeline/quick/report
+                              --results build/pipeline/quick/results.json
 
 `frequency` runs Peterka's protocol (PRTS tilts through the driven-platform FMU; the profile's [analysis]
 section or the default: 242 states at 0.5, 1, 2, 4, 8 deg p-p, 6 cycles, and the 80-state PRTS at the
