@@ -94,7 +94,7 @@ pipeline: $(REPORT) ## run the whole study (PROFILE=paper|quick): build/pipeline
 	@echo "report: $(REPORT), numbers: $(RUN)/results.json"
 
 bench: $(FMUS) ## benchmark the evaluation paths, Peterka's protocol and the paper PSO (build/bench/results.json)
-	$(PY) -m pipeline bench --fmu $(PLANT) --driven-fmu $(DRIVEN) --out $(BUILD)/bench/results.json --full
+	$(PY) -m analysis bench --fmu $(PLANT) --driven-fmu $(DRIVEN) --out $(BUILD)/bench/results.json --full
 
 test: $(STAMP) ## run all tests (builds what they need)
 	$(PY) -m pytest

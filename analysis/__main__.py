@@ -3,6 +3,7 @@
     python -m analysis frequency [--params FILE.json | --study-values pso] [--reading NAME]
                                  [--experiment fsa | --profile quick] [--amplitudes-deg 0.5 1 2]
                                  [--cycles 6] [--fmu DRIVEN.fmu] --out DIR
+    python -m analysis bench [--full] [--out build/bench/results.json]
     python -m analysis report --run-dir build/pipeline/quick --out build/pipeline/quick/report
                               --results build/pipeline/quick/results.json
 
@@ -13,6 +14,9 @@ frf.csv, protocol.json, icfit.json, human_comparison.json, peterka.json, lineari
 comparison.json and the Bode figures bode_human and bode_amplitudes (.png, .svg); see
 analysis/report_frequency.py and docs/analysis.md. DIR must be a new or empty folder, or --force replaces
 the results of an earlier run in it; a failed or interrupted run leaves nothing.
+
+`bench` times the evaluation paths of every layer, and `report` reads every step's results: with them
+(report*.py, bench.py) this package's command line is the top layer (docs/architecture.md).
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from pathlib import Path
 from pipeline.cli import run_command
 from pipeline.rundir import add_force_option
 
+from . import bench
 from .report_frequency import STUDY_VALUES
 
 
@@ -61,7 +66,10 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--run-dir", type=Path, required=True, help="the pipeline's run directory")
     r.add_argument("--out", type=Path, required=True, help="report directory (index.html)")
     r.add_argument("--results", type=Path, required=True, help="path of results.json")
+    bench.register(sub)
     args = parser.parse_args(argv)
+    if args.command == "bench":
+        return run_command(args.func, args)
     if args.command == "report":
         from .report import ReportError, build_report
 

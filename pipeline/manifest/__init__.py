@@ -273,7 +273,7 @@ def _module_name(path: Path) -> str:
 
 
 @cache
-def _imports(path: Path) -> frozenset[str]:
+def project_imports(path: Path) -> frozenset[str]:
     """The project modules a source file imports anywhere in it (also inside functions)."""
     name = _module_name(path)
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
@@ -310,7 +310,7 @@ def module_closure(entry: tuple[str, ...]) -> list[Path]:
         if path is None:
             raise ManifestError(f"the manifest names {name!r}, which is not a module of {PACKAGES}")
         seen[name] = path
-        for imported in _imports(path):
+        for imported in project_imports(path):
             todo.extend(_with_parents(imported))
     return sorted(seen.values())
 

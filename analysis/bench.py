@@ -1,4 +1,4 @@
-"""``python -m pipeline bench``: time the evaluation paths and the optimization, write results.json.
+"""``python -m analysis bench``: time the evaluation paths and the optimization, write results.json.
 
 Measured in one run on this machine (ratios against the naive loop are the headline; absolute times move
 with the machine's load):

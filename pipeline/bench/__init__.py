@@ -1,1 +1,0 @@
-"""Benchmarks of the co-simulation and the optimization (`make bench`); figures go to build/bench."""
