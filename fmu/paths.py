@@ -18,7 +18,7 @@ import os
 import tomllib
 from pathlib import Path
 
-#: the folder holding the packages fmu, pipeline, analysis and study (site-packages when installed)
+#: the folder holding the packages fmu, pipeline and analysis (site-packages when installed)
 PACKAGES_ROOT = Path(__file__).resolve().parent.parent
 #: the project's distribution name, which tells its own checkout apart from other folders
 DISTRIBUTION = "balance-fmu"
