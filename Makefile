@@ -61,10 +61,10 @@ DRIVEN := $(BUILD)/fmu/BlockPersonDrivenPlatform.fmu
 # the steps' rules come from the manifest (pipeline/manifest): each target depends on its input files and
 # on the sources whose code computes it; `python -m pipeline step` runs one and records its inputs' digest
 STEPS_MK := $(BUILD)/pipeline/steps.mk
-PIPELINE_SOURCES := $(shell find fmu pipeline analysis -name '*.py' -not -path '*/__pycache__/*')
-$(STEPS_MK): $(PIPELINE_SOURCES) $(STAMP)
+# read (and so written) only for the goals that run steps
+ifneq ($(filter pipeline report analysis pso replicate screen $(BUILD)/pipeline/%,$(MAKECMDGOALS)),)
+$(STEPS_MK): $(shell find fmu pipeline analysis -name '*.py' -not -path '*/__pycache__/*') $(STAMP)
 	$(PY) -m pipeline makefile --out $@
-ifneq ($(filter-out help setup clean lint test fmu check-fmu reference bench,$(MAKECMDGOALS)),)
 include $(STEPS_MK)
 endif
 REPORT := $(STEP_report)

@@ -1,9 +1,11 @@
 """Know whether a built FMU still matches its sources, without re-running the builder.
 
 Each FMU carries resources/build-info.json with a digest of every input of the build: the Modelica
-library and the builder itself (its Python and C sources), each file by its path inside its folder and
-its contents. An FMU whose digest differs from the current sources is stale and is rebuilt (or reported)
-rather than used. `source_files` lists those inputs, for make and for the digest alike.
+library (every .mo and package.order file) and the builder's files that shape an FMU (BUILDER_FILES: the
+modules `fmu.build` runs, and the C sources), each by its path inside the library or the builder and its
+contents (`source_files`). An FMU whose digest differs from the current sources is stale and is refused
+(`require_current_fmu`) or rebuilt (`python -m fmu build`) rather than used. Make's FMU rule depends on
+every file of the fmu package, a superset, so make may rebuild an FMU that this digest would call current.
 """
 
 from __future__ import annotations
@@ -16,8 +18,17 @@ from pathlib import Path
 from .paths import MODELICA_DIR, build_hint, default_fmu
 
 BUILDER_DIR = Path(__file__).resolve().parent
-# the builder's files whose content shapes an FMU (checks and command-line code do not)
-BUILDER_FILES = ("modelica.py", "causalize.py", "layout.py", "build.py", "description.py", "units.py")
+# the builder's files whose content shapes an FMU: the modules fmu.build imports, but for this one and
+# fmu.paths, which say where files are (checks and command-line code do not shape it either)
+BUILDER_FILES = (
+    "modelica.py",
+    "causalize.py",
+    "layout.py",
+    "build.py",
+    "compile.py",
+    "description.py",
+    "units.py",
+)
 BUILD_INFO = "resources/build-info.json"
 #: where `make fmu` puts the study's plant: the commands' default (fmu.paths.build_dir)
 DEFAULT_PLANT_FMU = default_fmu("BlockPerson")

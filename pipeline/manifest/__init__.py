@@ -29,11 +29,12 @@ from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 
+from fmu.paths import PACKAGES_ROOT
 from pipeline.profile import PROFILE_DIR
 from pipeline.provenance import file_sha256
 
 #: the installed (or checked-out) project: the parent of the fmu, pipeline and analysis packages
-PROJECT_ROOT = Path(__file__).resolve().parent.parent.parent
+PROJECT_ROOT = PACKAGES_ROOT
 PACKAGES = ("fmu", "pipeline", "analysis")
 #: the kinds of file beside a module that its code reads
 DATA_SUFFIXES = (".toml", ".c", ".h", ".mo", ".order", ".csv", ".json", ".md")

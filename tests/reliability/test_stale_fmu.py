@@ -131,3 +131,12 @@ def test_make_rebuilds_the_fmu_when_its_sources_change(tmp_path, changed):
     assert "fmu build" not in _make_dry_run(repo, venv)  # up to date
     os.utime(repo / changed, (now + 30, now + 30))
     assert "-m fmu build --model BlockPerson --out build/fmu" in _make_dry_run(repo, venv)
+
+
+def test_the_fmu_digest_covers_every_module_the_builder_runs():
+    """A module fmu.build imports (the compiler flags of fmu.compile, say) changes the FMU it builds, so it
+    is among the digest's inputs; fmu.freshness and fmu.paths only say where files are."""
+    from pipeline.manifest import module_closure
+
+    runs = {p.name for p in module_closure(("fmu.build",))} - {"__init__.py", "freshness.py", "paths.py"}
+    assert runs == set(fmu.freshness.BUILDER_FILES)
