@@ -33,6 +33,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from pipeline.cosim import figures  # noqa: E402
+from pipeline.cosim.cost import formula  # noqa: E402
+from pipeline.cosim.experiment import Cost  # noqa: E402
 from pipeline.cosim.runfiles import write_json  # noqa: E402
 from pipeline.files import atomic_write_text  # noqa: E402
 from pipeline.manifest import STEPS, folder, status  # noqa: E402
@@ -89,39 +92,6 @@ def _png(fig) -> str:
     fig.savefig(buffer, format="png", dpi=110)
     plt.close(fig)
     return "data:image/png;base64," + base64.b64encode(buffer.getvalue()).decode()
-
-
-def _orientation_figure(trajectories: dict[str, dict]):
-    fig, ax = plt.subplots(figsize=(10, 4.2), layout="constrained")
-    first = next(iter(trajectories.values()))
-    ax.plot(first["time_s"], first["platform_angle_deg"], color="0.2", lw=1.6, ls="--", label="(1) platform")
-    for k, (name, run) in enumerate(trajectories.items(), start=2):
-        ax.plot(run["time_s"], run["body_angle_deg"], lw=1.0, label=f"({k}) body: {RUNS[name]}")
-    ax.set(
-        xlabel="time (s)",
-        ylabel="orientation (deg, + = forward lean)",
-        title="Platform and body orientation (the study's Fig. 3)",
-    )
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="lower right", ncol=2)
-    return fig
-
-
-def _tension_figure(trajectories: dict[str, dict], summaries: dict[str, dict]):
-    names = [n for n in ("pso", "pso_coactivation") if n in trajectories]
-    fig, axes = plt.subplots(
-        len(names), 1, figsize=(10, 3.0 * len(names)), layout="constrained", squeeze=False
-    )
-    for ax, name in zip(axes[:, 0], names, strict=True):
-        run = trajectories[name]
-        ax.plot(run["time_s"], run["tension_cw_N"], lw=1.0, label="CW muscle (posterior)")
-        ax.plot(run["time_s"], run["tension_ccw_N"], lw=1.0, label="CCW muscle (anterior)")
-        ci = summaries[name]["coactivation_index"]
-        ax.set(ylabel="tension (N)", title=f"{RUNS[name]}: co-activation index {ci:.2f}")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="upper right")
-    axes[-1, 0].set_xlabel("time (s)")
-    return fig
 
 
 def _convergence_figure(histories: dict[str, dict[str, np.ndarray]]):
@@ -254,6 +224,19 @@ def build_report(run_dir: Path, out_dir: Path, results_path: Path) -> dict:
         if s.name != "report"
     }
     profile = optimizations["study cost"]["profile"]
+    # the cost as the runs and the optimizations computed it (their experiments' weights and windows)
+    run_cost = Cost(**summaries["fsa"]["experiment"]["cost"])
+    coactivation_cost = Cost(**optimizations["co-activation cost"]["profile"]["experiment"]["cost"])
+    cost_note = (
+        f"Cost (study) = {formula(run_cost)}; the co-activation-aware cost = {formula(coactivation_cost)}"
+    )
+    fig3 = figures.orientation_figure(
+        {RUNS[n]: trajectories[n] for n in RUNS}, title="Platform and body orientation (the study's Fig. 3)"
+    )
+    fig4 = {
+        n: figures.tension_figure(trajectories[n], RUNS[n], summaries[n]["coactivation_index"])
+        for n in ("pso", "pso_coactivation")
+    }
 
     metric_rows = [
         [label] + [_fmt(summaries[n].get(key), pattern) for n in RUNS] for key, label, pattern in METRICS
@@ -340,17 +323,17 @@ re-simulated through the FMU by the Python master at the simulation steps
 
 <h2>Headline numbers</h2>
 {_table(["metric", *RUNS.values()], metric_rows)}
-<p class="note">Cost = e_angles + e_tensions + e_rough over π ≤ t &lt; end (eqs. 10–13; T is the tension
-that statically holds the body, T_max its value at 8°; docs/cosim.md). The co-activation index is
-2·Σmin(T_cw, T_ccw)/Σ(T_cw + T_ccw): 0 for reciprocal muscles, 1 for equal pulls.</p>
+<p class="note">{html.escape(cost_note)} (eqs. 10–13; T is the tension that statically holds the body,
+T_max its value at θ_max; docs/cosim.md). The co-activation index is 2·Σmin(T_cw, T_ccw)/Σ(T_cw + T_ccw):
+0 for reciprocal muscles, 1 for equal pulls.</p>
 
 {report_replication.section(run_dir)}
 
 <h2>Fig. 3 — platform and body orientation</h2>
-<img alt="orientation" src="{_png(_orientation_figure(trajectories))}">
+<img alt="orientation" src="{_png(fig3)}">
 
 <h2>Fig. 4 — muscle tensions after PSO</h2>
-<img alt="tensions" src="{_png(_tension_figure(trajectories, summaries))}">
+{"".join(f'<img alt="tensions: {html.escape(RUNS[n])}" src="{_png(fig)}">' for n, fig in fig4.items())}
 
 <h2>Tables 1–2 — parameters before and after PSO (study cost)</h2>
 <h3>Table 1: tonic stimulus currents (nA)</h3>

@@ -594,7 +594,7 @@ def _findings(label: str, summary: dict, protocol: dict) -> list[str]:
         pole = up["max_real_pole_per_s"]
         text = f"{label}: linearized at upright the loop is {state} (largest real pole {pole:+.2f} /s)"
     else:
-        text = f"{label}: the loop has no equilibrium at upright with the platform still (a latched muscle)"
+        text = f"{label}: the loop has no equilibrium at upright with the platform still ({up['reason']})"
     if quiet and "mean_lean_deg" in quiet:
         text += (
             f"; with the platform still the co-simulated body rests at {quiet['mean_lean_deg']:+.2f}° and"

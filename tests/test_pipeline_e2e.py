@@ -53,9 +53,11 @@ def test_quick_pipeline_produces_every_artifact(tmp_path):
         "Provenance",
     ):
         assert heading in page, heading
-    # Fig. 3, Fig. 4, convergence, the replication's two figures, and per design (FSA, FSA + PSO, the study's
-    # PSO values) the human and the amplitude Bode plots
-    assert page.count("data:image/png;base64,") == 11 and "<svg" in page
+    # Fig. 3, Fig. 4 (both optimized designs), convergence, the replication's two figures, and per design
+    # (FSA, FSA + PSO, the study's PSO values) the human and the amplitude Bode plots
+    assert page.count("data:image/png;base64,") == 12 and "<svg" in page
+    # the cost as the code computes it, with the co-activation term of the co-activation-aware variant
+    assert "Cost (study) = e_angles + e_tensions + e_rough over" in page and "·e_coactivation" in page
     assert "our SNS if it were a subject" in page and "inside the human mean" in page
     assert not re.search(r"""(src|href)=["']https?://""", page)  # self-contained: nothing is fetched
 

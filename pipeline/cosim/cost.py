@@ -28,6 +28,28 @@ from pipeline.units import seconds_to_ms
 
 from .experiment import Cost
 
+#: the cost's terms e_<term>, each weighted by Cost.weight_<term>: the study's three (eqs. 10-12) and
+#: the co-activation term of the co-activation-aware variant
+TERMS = ("angles", "tensions", "rough", "coactivation")
+
+
+def weighted_total(cost: Cost, terms: dict[str, float]) -> float:
+    """The cost (eq. 13): the weighted sum of the terms e_<term> (keys of TERMS)."""
+    return float(sum(getattr(cost, f"weight_{name}") * terms[name] for name in TERMS))
+
+
+def formula(cost: Cost) -> str:
+    """The cost as weighted_total computes it, in words: its non-zero terms and the window."""
+    parts = []
+    for name in TERMS:
+        weight = getattr(cost, f"weight_{name}")
+        if weight:
+            parts.append(f"e_{name}" if weight == 1 else f"{weight:g}·e_{name}")
+    return (
+        " + ".join(parts)
+        + f" over {cost.window_start_s:.4g} s ≤ t < {cost.window_end_s:g} s (θ_max = {cost.theta_max_deg:g}°)"
+    )
+
 
 @dataclass(frozen=True)
 class RunScore:
@@ -98,12 +120,8 @@ def score_run(run: dict[str, np.ndarray], cost: Cost, t_required, t_max: float, 
     )
     e_rough = max(0.0, float(roughness - offset)) / t_max
     e_coactivation = float(np.mean(np.minimum(t_cw, t_ccw))) / t_max
-    total = float(
-        cost.weight_angles * e_angles
-        + cost.weight_tensions * e_tensions
-        + cost.weight_rough * e_rough
-        + cost.weight_coactivation * e_coactivation
-    )
+    terms = {"angles": e_angles, "tensions": e_tensions, "rough": e_rough, "coactivation": e_coactivation}
+    total = weighted_total(cost, terms)
     tw = columns["time_s"]
     if omega > 0:
         c_platform, c_body = sine_fit(tw, platform, omega), sine_fit(tw, body, omega)

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from pipeline.cosim.cost import coactivation_index, score_run
+from pipeline.cosim.cost import TERMS, coactivation_index, formula, score_run, weighted_total
 from pipeline.cosim.experiment import Cost
 
 T_MAX = 1310.0
@@ -98,3 +98,15 @@ def test_failed_run_scores_nan_and_an_empty_window_is_refused():
     assert math.isnan(score_run(run, Cost(), need, T_MAX, 1.0).cost)
     with pytest.raises(ValueError, match="holds no samples"):
         score_run(synthetic(np.sin(T[:100]), T[:100]), Cost(), need, T_MAX, 1.0)
+
+
+def test_the_cost_formula_is_the_weighted_sum_the_cost_computes():
+    study = Cost()
+    assert formula(study) == "e_angles + e_tensions + e_rough over 3.142 s ≤ t < 60 s (θ_max = 8°)"
+    coactivation = Cost(weight_coactivation=5.0, weight_rough=0.5, window_end_s=15.0)
+    assert formula(coactivation) == (
+        "e_angles + e_tensions + 0.5·e_rough + 5·e_coactivation over 3.142 s ≤ t < 15 s (θ_max = 8°)"
+    )
+    terms = dict(zip(TERMS, (0.1, 0.2, 0.3, 0.4), strict=True))
+    assert weighted_total(study, terms) == pytest.approx(0.6)
+    assert weighted_total(coactivation, terms) == pytest.approx(0.1 + 0.2 + 0.15 + 2.0)

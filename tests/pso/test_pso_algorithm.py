@@ -1,11 +1,11 @@
 """The update rules of both variants, checked against a plain per-particle loop written from the spec.
 
-The reference below follows docs/pso.md (and, for the study variant, the lab's published MATLAB PSO, pso_fsn_start.m) one particle
-and one dimension at a time, drawing random numbers in the documented order. If the vectorized optimizer
-deviates in any rule (which r is shared, rounding, clamping, wall handling, the "<=" of the personal best,
-the first-index argmin of the global best) the histories differ. The reference also counts how often
-each rule made a difference, and the test requires every count to be non-zero, so that it cannot pass
-merely because a rule was never exercised.
+The reference below follows docs/pso.md (and, for the study variant, the lab's published MATLAB PSO,
+pso_fsn_start.m) one particle and one dimension at a time, drawing random numbers in the documented order.
+If the vectorized optimizer deviates in any rule (which r is shared, rounding, clamping, wall handling, the
+"<=" of the personal best, the first-index argmin of the global best) the histories differ. The reference
+also counts how often each rule made a difference, and the test requires every count to be non-zero, so that
+it cannot pass merely because a rule was never exercised.
 """
 
 import math
