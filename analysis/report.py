@@ -19,12 +19,12 @@ from __future__ import annotations
 
 import base64
 import csv
-import html
 import io
 import json
 import math
 import re
 import time
+from importlib.metadata import metadata
 from pathlib import Path
 
 import matplotlib
@@ -32,7 +32,10 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from jinja2 import Environment, FileSystemLoader, StrictUndefined  # noqa: E402
+from markupsafe import Markup, escape  # noqa: E402
 
+from fmu.paths import checkout_root  # noqa: E402
 from pipeline.cosim import figures  # noqa: E402
 from pipeline.cosim.cost import formula  # noqa: E402
 from pipeline.cosim.experiment import Cost  # noqa: E402
@@ -41,9 +44,16 @@ from pipeline.files import atomic_write_text  # noqa: E402
 from pipeline.manifest import STEPS, folder, status  # noqa: E402
 
 from . import report_replication  # noqa: E402
-from .report_frequency import FrequencyReport, frequency_report  # noqa: E402
+from .report_frequency import frequency_report  # noqa: E402
 
-REPO = Path(__file__).resolve().parent.parent
+#: the page's template and stylesheet (package data), apart from the code that gathers what they show
+TEMPLATES = Environment(
+    loader=FileSystemLoader(Path(__file__).resolve().parent / "templates"),
+    autoescape=True,
+    undefined=StrictUndefined,
+    keep_trailing_newline=True,
+)
+
 RUNS = {
     "passive": "no neural drive",
     "fsa": "FSA (Hilts) design",
@@ -124,63 +134,28 @@ def _history(path: Path) -> dict[str, np.ndarray]:
     }
 
 
-def _table(header: list[str], rows: list[list[str]], cls: str = "") -> str:
-    head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
-    body = "".join("<tr>" + "".join(f"<td>{c}</td>" for c in row) + "</tr>" for row in rows)
-    return f"<table class='{cls}'><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
-
-
 def _fmt(value, pattern="{:.4g}") -> str:
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "–"
-    return pattern.format(value) if isinstance(value, (int, float)) else html.escape(str(value))
+    return pattern.format(value) if isinstance(value, (int, float)) else str(value)
 
 
-def _readme_assumptions() -> str:
-    """The README's list of assumptions and departures (the one owner of that list), as HTML."""
-    text = (REPO / "README.md").read_text()
+def _readme_assumptions() -> list[Markup]:
+    """The README's list of assumptions and departures (the one owner of that list), one item each, with
+    its **bold** kept: from the checkout's README, or from an installed copy's metadata (its description)."""
+    root = checkout_root()
+    text = (
+        (root / "README.md").read_text() if root is not None else metadata("balance-fmu")["Description"] or ""
+    )
     match = re.search(r"## Assumptions and departures from the study\n(.*?)(\n## |\Z)", text, re.S)
     if not match:
-        return "<p>(README.md has no assumptions section)</p>"
+        return []
     items = re.findall(r"^\d+\. (.*?)(?=^\d+\. |\Z)", match.group(1), re.S | re.M)
-    rendered = []
-    for item in items:
-        item = html.escape(" ".join(item.split()))
-        item = re.sub(r"\*\*(.+?)\*\*", r"<b>\1</b>", item)
-        rendered.append(f"<li>{item}</li>")
-    return "<ol>" + "".join(rendered) + "</ol>"
+    return [Markup(re.sub(r"\*\*(.+?)\*\*", r"<b>\1</b>", str(escape(" ".join(i.split()))))) for i in items]
 
 
 def _png_file(path: Path) -> str:
     return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode()
-
-
-def _frequency_html(report: FrequencyReport) -> str:
-    """The frequency analysis's figures, tables and findings (analysis.report_frequency) as HTML."""
-    parts = [
-        f"<h3>{html.escape(title)}</h3><img alt='{html.escape(title)}' src='{_png_file(path)}'>"
-        for title, path in report.figures
-    ]
-    parts.append(
-        "<h3>Findings</h3><ul>" + "".join(f"<li>{html.escape(f)}</li>" for f in report.findings) + "</ul>"
-    )
-    for t in report.tables:
-        parts.append(f"<h3>{html.escape(t.title)}</h3>")
-        parts.append(_table(t.header, [[html.escape(str(c)) for c in row] for row in t.rows]))
-        if t.note:
-            parts.append(f"<p class='note'>{html.escape(t.note)}</p>")
-    return "\n".join(parts)
-
-
-STYLE = """
-body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;max-width:1100px;margin:2em auto;
-padding:0 1em;color:#222;line-height:1.45}
-h1{font-size:1.7em;margin-bottom:.2em}h2{margin-top:1.8em;border-bottom:1px solid #ddd;padding-bottom:.2em}
-table{border-collapse:collapse;margin:.8em 0;font-size:.92em}th,td{border:1px solid #ccc;padding:.25em .6em;
-text-align:right}th{background:#f3f3f3}td:first-child,th:first-child{text-align:left}
-img{max-width:100%}.note{color:#555;font-size:.92em}.svg{max-width:100%;overflow-x:auto}
-code{background:#f4f4f4;padding:0 .2em}.pass{color:#176b2c}.fail{color:#b00020}
-"""
 
 
 def build_report(run_dir: Path, out_dir: Path, results_path: Path) -> dict:
@@ -299,106 +274,41 @@ def build_report(run_dir: Path, out_dir: Path, results_path: Path) -> dict:
         for r in accuracy["results"]
     ]
 
-    page = f"""<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">
-<title>Balance control through FMI: McNeal &amp; Hunt rebuilt ({html.escape(profile["name"])} profile)</title>
-<style>{STYLE}</style></head><body>
-<h1>Balance control through FMI: McNeal &amp; Hunt rebuilt</h1>
-<p class="note">Profile <code>{html.escape(profile["name"])}</code> · PSO seed {
-        optimizations["study cost"]["seed"]
-    } ·
-{profile["pso"]["n_particles"]} particles × {profile["pso"]["n_epochs"]} epochs per stage ·
-trials of {profile["base_experiment"]["duration_s"]:g} s (platform {
-        profile["base_experiment"]["platform"]["amplitude_deg"]:g}° at
-{profile["base_experiment"]["platform"]["angular_frequency_rad_s"]:g} rad/s) · generated
-{time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())} · commit {
-        html.escape(str(summaries["fsa"]["provenance"].get("git_commit")))
-    }</p>
-<p>A 60 kg block person stands on a platform rotating about the ankle axis, driven by two linear-Hill ankle
-muscles. The plant is a Modelica model exported as an FMI 2.0 FMU; a synthetic nervous system of
-non-spiking neurons (the study's PD + torque-feedback network, designed with the Functional Subnetwork
-Approach) closes the loop through fmpy; a two-stage particle swarm tunes it. Every trajectory below was
-re-simulated through the FMU by the Python master at the simulation steps
-({profile["base_experiment"]["simulation"]["communication_step_ms"]:g} ms communication,
-{profile["base_experiment"]["simulation"]["sns_step_ms"]:g} ms SNS).</p>
-
-<h2>Headline numbers</h2>
-{_table(["metric", *RUNS.values()], metric_rows)}
-<p class="note">{html.escape(cost_note)} (eqs. 10–13; T is the tension that statically holds the body,
-T_max its value at θ_max; docs/cosim.md). The co-activation index is 2·Σmin(T_cw, T_ccw)/Σ(T_cw + T_ccw):
-0 for reciprocal muscles, 1 for equal pulls.</p>
-
-{report_replication.section(run_dir)}
-
-<h2>Fig. 3 — platform and body orientation</h2>
-<img alt="orientation" src="{_png(fig3)}">
-
-<h2>Fig. 4 — muscle tensions after PSO</h2>
-{"".join(f'<img alt="tensions: {html.escape(RUNS[n])}" src="{_png(fig)}">' for n, fig in fig4.items())}
-
-<h2>Tables 1–2 — parameters before and after PSO (study cost)</h2>
-<h3>Table 1: tonic stimulus currents (nA)</h3>
-{_table(["neuron", "seed (Hilts)", "PSO (ours)", "change %", "study: Hilts", "study: PSO"], table1)}
-<h3>Table 2: synapse groups</h3>
-{
-        _table(
-            [
-                "group",
-                "study synapses",
-                "E_s seed",
-                "E_s PSO",
-                "E_s change %",
-                "E_s study Hilts",
-                "E_s study PSO",
-                "g_s seed",
-                "g_s PSO",
-                "g_s change %",
-                "g_s study Hilts",
-                "g_s study PSO",
-            ],
-            table2,
-        )
-    }
-<p class="note">E_s in mV, g_s in µS. Bounds: ±{100 * profile["band"]:.0f} % around each stage's seed.</p>
-
-<h2>PSO convergence</h2>
-{_table(["cost", "stage", "best cost", "RMS tracking error (deg)", "co-activation index"], stage_rows)}
-<img alt="convergence" src="{_png(_convergence_figure(histories))}">
-
-<h2>Frequency response: Peterka's protocol, human data, the SNS as a subject</h2>
-<p class="note">PRTS platform tilts through the driven-platform FMU (Peterka's band-averaged FRF with
-coherence and 95 % limits), the human reference band (mean ± 2 SD of 49 normal subjects), Pasma et al.
-2017's model curves, the linearization about the visited trajectory, and Peterka's independent-channel model
-fitted to the SNS (docs/analysis.md, docs/peterka.md).</p>
-{_frequency_html(frequency)}
-
-<h2>The network</h2>
-<div class="svg">{_strip_xml_header(diagram)}</div>
-
-<h2>Assumptions and departures from the study</h2>
-{_readme_assumptions()}
-
-<h2>Provenance</h2>
-{
-        _table(
-            ["item", "value"],
-            [
-                ["FMU", html.escape(fmu_input["path"])],
-                ["FMU sha256", fmu_input["sha256"][:16] + "…"],
-                ["FMU GUID", html.escape(summaries["fsa"]["fmu_guid"])],
-                *[[html.escape(k), html.escape(str(v))] for k, v in versions.items()],
-            ],
-        )
-    }
-<h3>Results and their inputs</h3>
-<p>Each step records the digest of its inputs (files and sources) beside its results
-(<code>python -m pipeline status</code>); a stale result was made from inputs that have changed since.</p>
-{_table(["step", "state", "why"], [[k, v["state"], html.escape(v["why"])] for k, v in freshness.items()])}
-<h3>Step durations</h3>
-{_table(["step", "wall time"], [[k, _fmt(v, "{:.1f}")] for k, v in step_times.items()])}
-<h3>FMU accuracy against its CVODES reference</h3>
-{_table(["tolerance", "body angle", "worst output"], accuracy_rows)}
-</body></html>
-"""
+    page = TEMPLATES.get_template(
+        "report.html"
+    ).render(
+        profile=profile,
+        experiment=profile["base_experiment"],
+        pso_seed=optimizations["study cost"]["seed"],
+        generated=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+        commit=str(summaries["fsa"]["provenance"].get("git_commit")),
+        mass_kg=summaries["fsa"]["plant_constants"]["mass_kg"],
+        metrics={"header": ["metric", *RUNS.values()], "rows": metric_rows},
+        cost_note=cost_note,
+        replication=Markup(report_replication.section(run_dir)),
+        fig3=_png(fig3),
+        fig4=[(RUNS[n], _png(fig)) for n, fig in fig4.items()],
+        table1=table1,
+        table2=table2,
+        stages=stage_rows,
+        convergence=_png(_convergence_figure(histories)),
+        frequency={
+            "figures": [(title, _png_file(path)) for title, path in frequency.figures],
+            "findings": frequency.findings,
+            "tables": frequency.tables,
+        },
+        diagram=Markup(_strip_xml_header(diagram)),  # our own drawing (pipeline.sns.diagram)
+        assumptions=_readme_assumptions(),
+        provenance=[
+            ["FMU", fmu_input["path"]],
+            ["FMU sha256", fmu_input["sha256"][:16] + "…"],
+            ["FMU GUID", summaries["fsa"]["fmu_guid"]],
+            *[[k, str(v)] for k, v in versions.items()],
+        ],
+        freshness=[[k, v["state"], v["why"]] for k, v in freshness.items()],
+        step_times=[[k, _fmt(v, "{:.1f}")] for k, v in step_times.items()],
+        accuracy=accuracy_rows,
+    )
     out_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out_dir / "index.html", page)
 

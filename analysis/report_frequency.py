@@ -244,7 +244,11 @@ def _run(fmu_path, experiment, params_path, out: Path, protocol, study_values, s
         "errors": errors,
         "amplitude_dependence": _amplitude_dependence(result.conditions),
         "linear_prediction": {c.condition.label: c.validation() for c in result.conditions},
-        "upright": {k: upright[k] for k in ("exists", "closed_loop_stable", "max_real_pole_per_s")},
+        "upright": {
+            k: upright[k]
+            for k in ("exists", "reason", "closed_loop_stable", "max_real_pole_per_s")
+            if k in upright
+        },
         "quiet_stance": result.quiet_stance,
         "human_inside": {
             k: {n: v[n] for n in ("gain_inside", "phase_inside", "both_inside", "n_bands")}
@@ -594,7 +598,9 @@ def _findings(label: str, summary: dict, protocol: dict) -> list[str]:
         pole = up["max_real_pole_per_s"]
         text = f"{label}: linearized at upright the loop is {state} (largest real pole {pole:+.2f} /s)"
     else:
-        text = f"{label}: the loop has no equilibrium at upright with the platform still ({up['reason']})"
+        # the linearization's own reason (older results did not record one): no cause is assumed here
+        reason = f" ({up['reason']})" if up.get("reason") else ""
+        text = f"{label}: the loop has no equilibrium at upright with the platform still{reason}"
     if quiet and "mean_lean_deg" in quiet:
         text += (
             f"; with the platform still the co-simulated body rests at {quiet['mean_lean_deg']:+.2f}° and"

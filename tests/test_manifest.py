@@ -39,6 +39,9 @@ def test_sources_follow_the_imports_of_each_step():
     frequency = _paths("analysis_pre")
     assert "analysis/peterka.py" in frequency
     assert any(p.startswith("analysis/data/") and p.endswith(".csv") for p in frequency)
+    # the frequency analysis does not depend on the report, nor the report on the frequency analysis's code
+    assert not {"analysis/report.py", "analysis/templates/report.html", "analysis/bench.py"} & frequency
+    assert "analysis/__main__.py" in frequency  # the command line's own options
     # the wiring diagram is drawn from the network alone
     network = _paths("network")
     assert "pipeline/sns/diagram.py" in network and "pipeline/cosim/cost.py" not in network
@@ -75,6 +78,7 @@ def _make(build: Path, *extra: str, profile: str = "quick") -> list[str]:
         ("pipeline/sns/balance.py", {"fsa", "opt", "network", "report"}, set()),
         ("pipeline/cosim/experiments/fsa.toml", {"fsa", "opt_coactivation", "replication", "report"}, set()),
         ("analysis/peterka.py", {"analysis_pre", "analysis_post", "report"}, {"fsa", "opt", "network"}),
+        ("analysis/templates/report.html", {"report"}, {"analysis_pre", "fsa", "network"}),
         ("pipeline/profiles/quick.toml", {"fsa", "opt", "analysis_pre"}, {"network", "check"}),
     ],
 )

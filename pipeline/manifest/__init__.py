@@ -37,9 +37,13 @@ from pipeline.provenance import file_sha256
 PROJECT_ROOT = PACKAGES_ROOT
 PACKAGES = ("fmu", "pipeline", "analysis")
 #: the kinds of file beside a module that its code reads
-DATA_SUFFIXES = (".toml", ".c", ".h", ".mo", ".order", ".csv", ".json", ".md")
-#: folders of data that are not sources: a run names its profile, an input file of every step
-NOT_SOURCES = (PROFILE_DIR,)
+DATA_SUFFIXES = (".toml", ".c", ".h", ".mo", ".order", ".csv", ".json", ".md", ".html", ".css")
+#: data folders read by one module only (a source where that module is), or by none (None): the profiles
+#: are not sources (a run names its profile, an input file of the steps that read it)
+READ_BY = {
+    PROFILE_DIR: None,
+    PACKAGES_ROOT / "analysis" / "templates": PACKAGES_ROOT / "analysis" / "report.py",
+}
 #: the plant FMUs: build/fmu/<model>.fmu
 PLANT_MODEL = "BlockPerson"
 DRIVEN_MODEL = "BlockPersonDrivenPlatform"
@@ -59,7 +63,9 @@ class Step:
     module: the module run with ``python -m`` (``pipeline``, ``analysis`` or ``fmu``);
     commands: the argument lists, with ``{profile}``, ``{plant}``, ``{driven}``, ``{run}`` and ``{out}``
       (the folder) standing for the run's values, and ``{fmus}`` for both plant FMUs;
-    entry: the modules whose code the commands run (the start of the sources' import closure);
+    entry: the modules that implement the commands (the start of the sources' import closure; the
+      command line's dispatcher, ``<module>/__main__.py``, joins the sources by its own content only, as it
+      imports each command's code when that command runs);
     fmus: the plant FMUs it reads (``plant``, ``driven``);
     profile: whether it reads the profile;
     after: the steps whose results it reads;
@@ -99,7 +105,7 @@ _SIMULATE = ("simulate", "--profile", "{profile}", "--fmu", "{plant}", "--force"
 _FREQUENCY = ("frequency", "--profile", "{profile}", "--fmu", "{driven}", "--force", "--out", "{out}")
 _OPTIMIZE = ("optimize", "--profile", "{profile}", "--fmu", "{plant}", "--resume", "--out", "{out}")
 _SIMULATE_ENTRY = ("pipeline.cli", "pipeline.cosim.cli")
-_FREQUENCY_ENTRY = ("analysis.__main__", "analysis.report_frequency")
+_FREQUENCY_ENTRY = ("analysis.report_frequency",)
 _OPTIMIZE_ENTRY = ("pipeline.cli", "pipeline.optimize.cli")
 
 
@@ -122,7 +128,7 @@ STEPS: tuple[Step, ...] = (
     Step(
         "check", "check", "accuracy.json", "fmu",
         (("check", "{fmus}"), ("accuracy", "{plant}", "--out", "{out}/accuracy.json")),
-        ("fmu.__main__",), fmus=("plant", "driven"), profile=False,
+        ("fmu.check", "fmu.accuracy"), fmus=("plant", "driven"), profile=False,
     ),
     _simulation("passive", "--controller", "passive"),
     _simulation("fsa"),
@@ -165,7 +171,7 @@ STEPS: tuple[Step, ...] = (
     Step(
         "report", "report", "index.html", "analysis",
         (("report", "--run-dir", "{run}", "--out", "{out}", "--results", "{run}/results.json"),),
-        ("analysis.__main__", "analysis.report"), profile=False,
+        ("analysis.report",), profile=False,
         after=("passive", "fsa", "analysis_pre", "pso", "pso_coactivation", "analysis_post",
                "analysis_study", "network", "replication", "screening"),
     ),
@@ -316,15 +322,16 @@ def module_closure(entry: tuple[str, ...]) -> list[Path]:
     return sorted(seen.values())
 
 
-def _data_files(folder: Path) -> list[Path]:
-    """Data files in a package folder and in its non-package subfolders (experiments/, c/, data/, ...)."""
+def _data_files(folder: Path, modules: set[Path]) -> list[Path]:
+    """Data files in a package folder and in its non-package subfolders (experiments/, c/, data/, ...),
+    but for those of READ_BY whose reader is not among the modules."""
     found = []
     for path in sorted(folder.iterdir()):
         if path.is_dir():
             if (
                 path.name != "__pycache__"
                 and not (path / "__init__.py").is_file()
-                and path not in NOT_SOURCES
+                and (path not in READ_BY or READ_BY[path] in modules)
             ):
                 found += [p for p in sorted(path.rglob("*")) if p.is_file() and "__pycache__" not in p.parts]
         elif path.suffix in DATA_SUFFIXES:
@@ -335,9 +342,11 @@ def _data_files(folder: Path) -> list[Path]:
 @cache
 def sources(name: str) -> tuple[Path, ...]:
     """The source and data files whose contents can change the step's results."""
-    modules = module_closure(step(name).entry)
-    data = {d for folder in {m.parent for m in modules} for d in _data_files(folder)}
-    return tuple(sorted(set(modules) | data))
+    s = step(name)
+    modules = set(module_closure(s.entry))
+    data = {d for folder in {m.parent for m in modules} for d in _data_files(folder, modules)}
+    dispatcher = PROJECT_ROOT / s.module / "__main__.py"
+    return tuple(sorted({*modules, *data, dispatcher}))
 
 
 # ---- digests and records ------------------------------------------------------------------------------
