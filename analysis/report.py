@@ -285,7 +285,7 @@ def build_report(run_dir: Path, out_dir: Path, results_path: Path) -> dict:
         mass_kg=summaries["fsa"]["plant_constants"]["mass_kg"],
         metrics={"header": ["metric", *RUNS.values()], "rows": metric_rows},
         cost_note=cost_note,
-        replication=Markup(report_replication.section(run_dir)),
+        replication=report_replication.context(run_dir),
         fig3=_png(fig3),
         fig4=[(RUNS[n], _png(fig)) for n, fig in fig4.items()],
         table1=table1,
