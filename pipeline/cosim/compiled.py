@@ -2,16 +2,16 @@
 
 The FMU instances are created and initialized by fmpy exactly as in the Python master; only the loop
 moves to C (c/closed_loop.c), calling the FMU binary's FMI functions through their addresses. The SNS
-communication step (the affine plant-to-current map, `sns_substeps` exponential-Euler steps, the motor
-outputs) is built by CasADi from the network's casadi_step, i.e. from the same equation code the numpy
-path runs, and written as C over SIMD lanes, one lane per run (pipeline/cosim/lanes.py), so that one
-vectorized evaluation advances every run's network.
+communication step (the plant-to-SNS map pipeline.cosim.signals.InputMap, `sns_substeps`
+exponential-Euler steps, the motor outputs) is built by CasADi from the network's casadi_step, i.e. from
+the same equation code the numpy path runs, and written as C over SIMD lanes, one lane per run
+(pipeline/cosim/lanes.py), so that one vectorized evaluation advances every run's network.
 
 The design's continuous values that a reading's screening or search varies (the Sum neurons' bias, the
 angle and tension gains, the time constants) are inputs of that code ("runtime numbers") rather than
 constants: one compiled library serves every design of a wiring, and the designs of a batch may differ.
-Libraries are compiled once and cached, in the process and under build/compiled/. A test proves that
-both paths give the same trajectories (tests/cosim/test_compiled.py).
+Libraries are compiled once and cached, in the process and under fmu.paths.cache_dir("compiled"). A test
+proves that both paths give the same trajectories (tests/cosim/test_compiled.py).
 """
 
 from __future__ import annotations
@@ -31,7 +31,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from fmu.build import compile_shared_library
+from fmu.compile import compile_shared_library
+from fmu.paths import cache_dir
 from pipeline.sns.balance import BalanceDesign, build_balance_network, tension_gain_for
 from pipeline.sns.model import SpecError
 from pipeline.sns.network import CompiledNetwork
@@ -40,33 +41,15 @@ from .lanes import LANE_BLOCK, lanes_c_source
 from .master import RECORDED_COLUMNS, ClosedLoop, Trajectories
 from .plant import Failure
 from .readings import UNKNOWN_BY_NAME, UNKNOWNS
-from .signals import PLANT_OUTPUTS, sns_input_currents
+from .signals import PLANT_OUTPUTS, input_map
 
 C_SOURCE = Path(__file__).resolve().parent / "c" / "closed_loop.c"
-CACHE_DIR = Path(__file__).resolve().parents[2] / "build" / "compiled"
 #: trial-steps per call of the C loop: about 0.1-0.2 s of work (1-5 us per step and trial)
 CHUNK_TRIAL_STEPS = 40_000
 
 
 class _FmiCalls(ctypes.Structure):
     _fields_ = [("set_real", c_void_p), ("do_step", c_void_p), ("get_real", c_void_p)]
-
-
-def design_input_map(design: BalanceDesign) -> tuple[np.ndarray, np.ndarray]:
-    """(A, b) with sns_input_currents(design, y) = A @ y + b, probed from the map itself (exact: affine)."""
-    n = len(PLANT_OUTPUTS)
-    base = sns_input_currents(design, np.zeros((1, n)))[0]
-    columns = [sns_input_currents(design, np.eye(n)[j : j + 1])[0] - base for j in range(n)]
-    a = np.column_stack(columns)
-    probe = np.random.default_rng(0).normal(size=(4, n))
-    if not np.allclose(sns_input_currents(design, probe), probe @ a.T + base, rtol=1e-12, atol=1e-12):
-        raise ValueError("the plant-to-SNS current map is not affine; the compiled path cannot represent it")
-    return a, base
-
-
-def affine_input_map(loop: ClosedLoop) -> tuple[np.ndarray, np.ndarray]:
-    """The loop's plant-to-SNS current map (A, b) (design_input_map)."""
-    return design_input_map(loop.design)
 
 
 @dataclass(frozen=True)
@@ -87,7 +70,7 @@ class RuntimeNumbers:
 def _design_numbers(design: BalanceDesign, t_max: float) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """The current map's A and the network's numbers by field, for a design (its tension gain from t_max)."""
     design = dataclasses.replace(design, tension_gain_nA_per_N=tension_gain_for(t_max, design))
-    return design_input_map(design)[0], CompiledNetwork(build_balance_network(design))._base
+    return input_map(design).A, CompiledNetwork(build_balance_network(design))._base
 
 
 #: the T_max with which the probes set the tension gain (any positive tension moves the same entries)
@@ -132,7 +115,7 @@ def sns_comm_function(loop: ClosedLoop, runtime: RuntimeNumbers) -> ca.Function:
     net = loop.network
     q = ca.SX.sym("q", len(runtime))
     step = net.casadi_step(runtime=runtime.network_entries)
-    a, b = affine_input_map(loop)
+    a, b = loop.input_map.A, loop.input_map.b
     a_sx = ca.SX(ca.DM(a))
     for k, (i, j) in enumerate(runtime.map_entries):
         a_sx[i, j] = q[k]
@@ -186,8 +169,7 @@ def _code_key(loop: ClosedLoop, runtime: RuntimeNumbers) -> str:
     masked = {f: v.copy() for f, v in net._base.items()}
     for field, column in runtime.network_entries:
         masked[field][0, column] = np.nan
-    a, b = affine_input_map(loop)
-    a = a.copy()
+    a, b = loop.input_map.A.copy(), loop.input_map.b
     for i, j in runtime.map_entries:
         a[i, j] = np.nan
     for array in (*(masked[f] for f in sorted(masked)), *net.topology, a, b):
@@ -210,7 +192,7 @@ def _build_library(function: ca.Function) -> Path:
     digest = hashlib.sha256(
         (generated + C_SOURCE.read_text() + " ".join(flags) + _machine()).encode()
     ).hexdigest()[:16]
-    target = CACHE_DIR / digest / "closed_loop.so"
+    target = cache_dir("compiled") / digest / "closed_loop.so"
     if target.is_file():
         return target
     with tempfile.TemporaryDirectory() as tmp:
@@ -229,7 +211,7 @@ class CompiledClosedLoop(ClosedLoop):
     def __init__(self, fmu_path, experiment, n_sets: int = 1, record_states: bool = False):
         super().__init__(fmu_path, experiment, n_sets, record_states)
         self.runtime = runtime_numbers(self)
-        self._numbers = self.runtime.values(self.network, affine_input_map(self)[0])
+        self._numbers = self.runtime.values(self.network, self.input_map.A)
         run = _library(self, self.runtime).closed_loop_run
         run.restype = c_int
         run.argtypes = [
@@ -273,7 +255,7 @@ class CompiledClosedLoop(ClosedLoop):
 
     def run(self, free_parameters=None, plant_overrides=None, platform=None, progress=None) -> Trajectories:
         sim = self.experiment.simulation
-        h_s = sim.communication_step_ms / 1000.0
+        h_s = sim.communication_step_s
         n_steps = self.n_steps
         n_rec = n_steps // sim.record_every + 1
         platform = self.platform_inputs(platform)

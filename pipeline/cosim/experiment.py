@@ -20,11 +20,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from pipeline.sns.balance import WIRING_CHOICES, BalanceDesign
+from pipeline.tomlfile import read_sections, read_toml, typed_value
+from pipeline.units import ms_to_seconds, seconds_to_ms
 
 from .readings import (
     DEFAULT_READING,
@@ -40,6 +41,11 @@ BUILTIN_DIR = Path(__file__).resolve().parent / "experiments"
 
 #: the longest experiment (a day): beyond it the recorded trajectories would not fit in memory
 MAX_DURATION_S = 86400.0
+
+
+#: the largest platform amplitude and initial lean of any experiment: beyond a right angle there is no
+#: stance to speak of (a plant's joint limit is the tighter bound, checked when the plant is loaded)
+MAX_ANGLE_DEG = 90.0
 
 
 #: the shortest cost window: the cost terms are means over the window's samples, and over less than a
@@ -77,6 +83,10 @@ class Simulation:
     sns_step_ms: float = 0.2
     fmu_tolerance: float = 1e-6
     record_interval_ms: float = 10.0
+
+    @property
+    def communication_step_s(self) -> float:
+        return ms_to_seconds(self.communication_step_ms)
 
     @property
     def sns_substeps(self) -> int:
@@ -164,40 +174,6 @@ _DESIGN_FIELDS = {
 }
 
 
-def _typed(source: str, key: str, value, kind, error: type[ValueError] = ExperimentError):
-    kinds = kind if isinstance(kind, tuple) else (kind,)
-    if float in kinds and isinstance(value, int) and not isinstance(value, bool):
-        value = float(value)
-    if not isinstance(value, kinds) or isinstance(value, bool):
-        names = " or ".join(k.__name__ for k in kinds)
-        raise error(f"{source}: {key} must be a {names}, got {value!r}")
-    if isinstance(value, float) and not math.isfinite(value):
-        raise error(f"{source}: {key} must be finite, got {value!r}")
-    return value
-
-
-def read_sections(source: str, data: dict, schema: dict, error: type[ValueError], also=()) -> dict[str, dict]:
-    """The typed values of a TOML document's sections: {section: {key: value}}.
-
-    schema: {section: {key: type or tuple of types}}; also: further section names the caller reads itself.
-    Unknown sections or keys, a section that is not a table, a wrong type or a non-finite float are refused
-    with `error`, naming the source and the key.
-    """
-    unknown = sorted(set(data) - set(schema) - set(also))
-    if unknown:
-        raise error(f"{source}: unknown section(s) {unknown}; expected {sorted([*schema, *also])}")
-    values: dict[str, dict] = {}
-    for section, keys in schema.items():
-        table = data.get(section, {})
-        if not isinstance(table, dict):
-            raise error(f"{source}: {section} must be a table ([{section}]), got {table!r}")
-        bad = sorted(set(table) - set(keys))
-        if bad:
-            raise error(f"{source}: unknown key(s) {bad} in [{section}]; expected {sorted(keys)}")
-        values[section] = {k: _typed(source, f"{section}.{k}", v, keys[k], error) for k, v in table.items()}
-    return values
-
-
 def _check(source: str, ok: bool, key: str, value, expected: str) -> None:
     if not ok:
         raise ExperimentError(f"{source}: {key} = {value!r} is out of range; expected {expected}")
@@ -215,7 +191,8 @@ def experiment_from_dict(data: dict, name: str, source: str) -> Experiment:
             f"{source}: unknown key(s) {bad} in [design]; expected {sorted(_DESIGN_FIELDS)}"
         )
     design = {
-        k: _typed(source, f"design.{k}", v, str if k in WIRING_CHOICES else float) for k, v in design.items()
+        k: typed_value(source, f"design.{k}", v, str if k in WIRING_CHOICES else float, ExperimentError)
+        for k, v in design.items()
     }
 
     e = values["experiment"]
@@ -262,12 +239,14 @@ def validate(x: Experiment) -> None:
         x.duration_s,
         f"0 < value <= {MAX_DURATION_S:g} s",
     )
+    # the plant's own joint limit bounds both further; the closed loop checks them against the FMU
+    # (pipeline.cosim.master.PlantConstants.check_experiment)
     _check(
         src,
-        abs(x.platform.amplitude_deg) <= 8,
+        abs(x.platform.amplitude_deg) < MAX_ANGLE_DEG,
         "platform.amplitude_deg",
         x.platform.amplitude_deg,
-        "|value| <= 8 deg (the joint limit)",
+        f"|value| < {MAX_ANGLE_DEG:g} deg",
     )
     _check(
         src,
@@ -276,7 +255,13 @@ def validate(x: Experiment) -> None:
         x.platform.angular_frequency_rad_s,
         ">= 0",
     )
-    _check(src, abs(x.body_angle_deg) < 8, "initial.body_angle_deg", x.body_angle_deg, "|value| < 8 deg")
+    _check(
+        src,
+        abs(x.body_angle_deg) < MAX_ANGLE_DEG,
+        "initial.body_angle_deg",
+        x.body_angle_deg,
+        f"|value| < {MAX_ANGLE_DEG:g} deg",
+    )
     _check(
         src,
         0 < s.communication_step_ms <= 100,
@@ -308,7 +293,7 @@ def validate(x: Experiment) -> None:
         s.record_interval_ms,
         "a positive multiple of communication_step_ms",
     )
-    steps = x.duration_s * 1000 / s.communication_step_ms
+    steps = seconds_to_ms(x.duration_s) / s.communication_step_ms
     _check(
         src,
         abs(steps - round(steps)) < 1e-6,
@@ -334,7 +319,7 @@ def validate(x: Experiment) -> None:
     _check(
         src,
         window >= MIN_COST_WINDOW_S - 1e-9
-        and window * 1000.0 / s.record_interval_ms >= MIN_COST_WINDOW_SAMPLES - 1e-9,
+        and seconds_to_ms(window) / s.record_interval_ms >= MIN_COST_WINDOW_SAMPLES - 1e-9,
         "cost window (window_end_s - window_start_s)",
         round(window, 9),
         f">= {MIN_COST_WINDOW_S:g} s and >= {MIN_COST_WINDOW_SAMPLES} recorded samples "
@@ -373,37 +358,6 @@ def shortened(experiment: Experiment, duration_s: float, **simulation) -> Experi
     shorter = dataclasses.replace(experiment, duration_s=duration_s, cost=cost, simulation=sim)
     validate(shorter)
     return shorter
-
-
-def read_toml(
-    name_or_path: str | Path, builtin_dir: Path, what: str, error: type[ValueError]
-) -> tuple[Path, dict]:
-    """A built-in TOML file by name (a .toml in builtin_dir) or a path: (its path, its parsed document).
-
-    what: "experiment" or "profile", for the messages; error: the exception class to raise.
-    """
-    path = Path(name_or_path)
-    if path.suffix != ".toml":
-        builtin = builtin_dir / f"{name_or_path}.toml"
-        if not builtin.is_file():
-            known = sorted(p.stem for p in builtin_dir.glob("*.toml"))
-            raise error(f"unknown {what} {name_or_path!r}; built-in ones are {known}, or give a .toml file")
-        path = builtin
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise error(f"{what} file {path} does not exist") from None
-    except IsADirectoryError:
-        raise error(f"{what} file {path} is a folder; expected a .toml file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise error(f"{path}: not valid TOML: {exc}") from exc
-    if not data:
-        known = sorted(p.stem for p in builtin_dir.glob("*.toml"))
-        raise error(
-            f"{path} is empty: an {what} file must set at least one section; for the defaults use a "
-            f"built-in {what} ({', '.join(known)})"
-        )
-    return path, data
 
 
 def load_experiment(name_or_path: str | Path) -> Experiment:

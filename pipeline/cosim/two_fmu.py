@@ -1,5 +1,5 @@
-"""The master's two-FMU mode: the plant FMU and the SNS controller FMU (python -m fmu build-controller) in
-closed loop, instead of the plant and the Python SNS.
+"""The master's two-FMU mode: the plant FMU and the SNS controller FMU (python -m pipeline
+build-controller) in closed loop, instead of the plant and the Python SNS.
 
 The scheme is the Python master's (pipeline/cosim/master.py): at each communication point t_k the plant's
 outputs y_k and the controller's motor voltages m_k are exchanged; the plant advances with m_k held and the
@@ -17,10 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from fmu.controller import SNS_STEP
 from fmu.freshness import read_build_info
 from fmu.runtime import LoadedFmu
-from pipeline.units import MS_PER_S
+from pipeline.cosim.controller_fmu import SNS_STEP
 
 from .master import TRAJECTORY_COLUMNS, ClosedLoop, Trajectories, record_sample
 from .plant import PlantBatch
@@ -38,7 +37,7 @@ def check_controller_matches(controller_fmu: Path, loop: ClosedLoop) -> None:
     if record is None or record.get("kind") != "sns_controller":
         raise ValueError(
             f"{controller_fmu} has no build record of an SNS controller (build it with "
-            "python -m fmu build-controller)"
+            "python -m pipeline build-controller)"
         )
     built, wanted = record["design"], json.loads(json.dumps(loop.design.to_dict()))
     differences = sorted(k for k in set(built) | set(wanted) if built.get(k) != wanted.get(k))
@@ -46,7 +45,7 @@ def check_controller_matches(controller_fmu: Path, loop: ClosedLoop) -> None:
         raise ValueError(
             f"{controller_fmu} was built for experiment {record['experiment']['name']!r} (reading "
             f"{record['experiment']['reading']!r}), whose design differs from this experiment's in "
-            f"{differences}; build it for this experiment with python -m fmu build-controller"
+            f"{differences}; build it for this experiment with python -m pipeline build-controller"
         )
 
 
@@ -80,7 +79,7 @@ class TwoFmuClosedLoop(ClosedLoop):
     def run(self, free_parameters=None, plant_overrides=None, progress=None) -> Trajectories:
         """As ClosedLoop.run; `progress`, if given, is called with the simulated time reached (s)."""
         sim = self.experiment.simulation
-        h_s = sim.communication_step_ms / MS_PER_S
+        h_s = sim.communication_step_s
         n_steps = round(self.experiment.duration_s / h_s)
         n_rec = n_steps // sim.record_every + 1
         rec = {name: np.empty((self.n_sets, n_rec)) for name in TRAJECTORY_COLUMNS[1:]}

@@ -38,10 +38,10 @@ from pathlib import Path
 
 from fmu.freshness import default_plant_fmu, plant_fmu_help, require_current_fmu
 from pipeline.interrupt import Interrupted
+from pipeline.profile import load_profile
 from pipeline.pso import CONVERGENCE_PATIENCE, CONVERGENCE_RTOL, STOP_CRITERIA
 from pipeline.rundir import OutputFolder, add_force_option, check_output_path
 
-from .profile import load_profile
 from .resources import prepare_run
 from .run import STAGES, run_optimization
 
@@ -91,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
     if args.cluster is not None:
-        from .cluster import check_cluster
+        from pipeline.cluster import check_cluster
 
         check_cluster(args.cluster, args.workers)
     fmu = default_plant_fmu(args.fmu)

@@ -10,7 +10,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from fmu.build import compile_shared_library
+from fmu.compile import compile_shared_library
 from pipeline.cosim import compiled, lanes
 from pipeline.cosim.compiled import CompiledClosedLoop, runtime_numbers, sns_comm_function
 from pipeline.cosim.lanes import lanes_c_source
@@ -87,7 +87,7 @@ def test_an_operation_without_translation_is_refused_by_name():
 def sns_function(plant_fmu):
     with ClosedLoop(plant_fmu, experiment(2.0)) as loop:
         runtime = runtime_numbers(loop)
-        values = runtime.values(loop.network, compiled.affine_input_map(loop)[0])
+        values = runtime.values(loop.network, loop.input_map.A)
         yield sns_comm_function(loop, runtime), loop, values
 
 

@@ -108,11 +108,12 @@ def _make_dry_run(repo: Path, venv: Path) -> str:
 
 
 @pytest.mark.parametrize(
-    "changed", ["modelica/BalancePlant/Components/BlockBody.mo", "fmu/c/fmu_core.c", "fmu/causalize.py"]
+    "changed",
+    ["fmu/modelica_library/BalancePlant/Components/BlockBody.mo", "fmu/c/fmu_core.c", "fmu/causalize.py"],
 )
 def test_make_rebuilds_the_fmu_when_its_sources_change(tmp_path, changed):
     repo = tmp_path / "repo"
-    for part in ("modelica", "fmu"):
+    for part in ("fmu",):
         shutil.copytree(REPO / part, repo / part, ignore=shutil.ignore_patterns("__pycache__"))
     for name in ("Makefile", "pyproject.toml"):
         shutil.copy2(REPO / name, repo / name)
@@ -130,3 +131,12 @@ def test_make_rebuilds_the_fmu_when_its_sources_change(tmp_path, changed):
     assert "fmu build" not in _make_dry_run(repo, venv)  # up to date
     os.utime(repo / changed, (now + 30, now + 30))
     assert "-m fmu build --model BlockPerson --out build/fmu" in _make_dry_run(repo, venv)
+
+
+def test_the_fmu_digest_covers_every_module_the_builder_runs():
+    """A module fmu.build imports (the compiler flags of fmu.compile, say) changes the FMU it builds, so it
+    is among the digest's inputs; fmu.freshness and fmu.paths only say where files are."""
+    from pipeline.manifest import module_closure
+
+    runs = {p.name for p in module_closure(("fmu.build",))} - {"__init__.py", "freshness.py", "paths.py"}
+    assert runs == set(fmu.freshness.BUILDER_FILES)

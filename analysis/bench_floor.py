@@ -1,6 +1,6 @@
 """The physical limit of a trial: the closed loop's arithmetic in one tight C loop, with no FMI layer.
 
-`floor_seconds` compiles c/floor.c with the plant FMU's own generated equations and integrator (its
+`floor_seconds` compiles c/bench_floor.c with the plant FMU's own generated equations and integrator (its
 sources/) and the SNS communication step over lanes (the compiled path's generated code), starts every run
 where the compiled path starts it, and times n steps of P runs in C (CPU time). Two variants: the bare
 integration formula (the least arithmetic of a step: two right-hand sides, two 4x4 solves, the outputs;
@@ -18,18 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
-from fmu.build import compile_shared_library
-from pipeline.cosim.compiled import (
-    CACHE_DIR,
-    CompiledClosedLoop,
-    affine_input_map,
-    compile_flags,
-    sns_comm_function,
-)
+from fmu.compile import compile_shared_library
+from fmu.paths import cache_dir
+from pipeline.cosim.compiled import CompiledClosedLoop, compile_flags, sns_comm_function
 from pipeline.cosim.lanes import lanes_c_source
 from pipeline.cosim.signals import PLANT_OUTPUTS
 
-FLOOR_SOURCE = Path(__file__).resolve().parent / "c" / "floor.c"
+FLOOR_SOURCE = Path(__file__).resolve().parent / "c" / "bench_floor.c"
 VARIANTS = {"bare equations": 0, "integrator without FMI": 1}
 
 
@@ -40,7 +35,7 @@ def _library(fmu_path: Path, loop: CompiledClosedLoop) -> ctypes.CDLL:
         sources = {n: archive.read(n) for n in names}
     digest = hashlib.sha256(FLOOR_SOURCE.read_bytes() + lanes.encode() + b"".join(sources.values()))
     digest.update(" ".join(compile_flags()).encode())
-    target = CACHE_DIR / f"floor-{digest.hexdigest()[:16]}.so"
+    target = cache_dir("compiled") / f"floor-{digest.hexdigest()[:16]}.so"
     if not target.is_file():
         with tempfile.TemporaryDirectory() as tmp:
             root = Path(tmp)
@@ -87,7 +82,7 @@ def floor_seconds(fmu_path: Path, experiment, n_sets: int, variant: str) -> floa
             ],
             dtype=float,
         )
-        numbers = np.tile(loop.runtime.values(loop.network, affine_input_map(loop)[0]), (n_sets, 1))
+        numbers = np.tile(loop.runtime.values(loop.network, loop.input_map.A), (n_sets, 1))
         y0 = np.ascontiguousarray(state.y[0, : len(PLANT_OUTPUTS)])
         sim = loop.experiment.simulation
         n_steps = loop.n_steps

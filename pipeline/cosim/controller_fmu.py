@@ -7,10 +7,11 @@ and 7 synapse groups' E_s and g_max) stay FMU parameters, starting at the params
 design's own.
 
 Every equation comes from the network's Python code through CasADi, as the compiled path's communication
-step does (pipeline/cosim/compiled.py): the plant-to-SNS signal map (the same affine map, probed from
-BalanceDesign.input_currents), the network's `casadi_step` (exponential Euler) for the sub-steps and its
-`casadi_steady_voltage` for the initial steady state. c/sns_model.c runs them: a communication step of h is
-h / sns_step sub-steps with the inputs held, as the Python master steps the network.
+step does (pipeline/cosim/compiled.py): the plant-to-SNS signal map (pipeline.cosim.signals.InputMap, the
+loop's input_map), the network's `casadi_step` (exponential Euler) for the sub-steps and its
+`casadi_steady_voltage` for the initial steady state. fmu/c/sns_model.c runs them: a communication step of
+h is h / sns_step sub-steps with the inputs held, as the Python master steps the network. The FMU is built
+on fmu's version-neutral core (fmu.build.write_fmu), as the plants are.
 """
 
 from __future__ import annotations
@@ -23,10 +24,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-# the free parameters' [min, max] in the model description are their physiological ranges, by name
-from pipeline.sns.balance import FREE_PARAMETER_RANGES
-
-from .build import (
+from fmu.build import (
     UNITY_FILE,
     ModelSources,
     c_sources_digest,
@@ -35,11 +33,14 @@ from .build import (
     tool_name,
     write_fmu,
 )
-from .description import model_description_xml
-from .freshness import source_digest
-from .layout import c_double, variable_layout
-from .modelica import Experiment as DefaultExperiment
-from .modelica import VariableInfo
+from fmu.description import model_description_xml
+from fmu.freshness import source_digest
+from fmu.layout import c_double, variable_layout
+from fmu.modelica import Experiment as DefaultExperiment
+from fmu.modelica import VariableInfo
+
+# the free parameters' [min, max] in the model description are their physiological ranges, by name
+from pipeline.sns.balance import FREE_PARAMETER_RANGES
 
 IDENTIFIER = "SNSController"
 SNS_MODEL_SOURCES = ("sns_model.c",)
@@ -180,10 +181,9 @@ def controller_model(loop, free: np.ndarray, initial_inputs: np.ndarray) -> Cont
 
 def controller_functions(loop) -> list[ca.Function]:
     """The CasADi functions sns_model.c calls, from the network's own equations and the signal map."""
-    from pipeline.cosim.compiled import affine_input_map
     from pipeline.cosim.signals import PLANT_OUTPUTS, PLANT_TO_SNS
 
-    a, b = affine_input_map(loop)
+    a, b = loop.input_map.A, loop.input_map.b
     read = [PLANT_OUTPUTS.index(s.fmu_variable) for s in PLANT_TO_SNS]
     unread = [j for j in range(len(PLANT_OUTPUTS)) if j not in read]
     if np.any(a[:, unread]):
@@ -302,7 +302,7 @@ def build_controller_fmu(
         f"{experiment.name!r}, reading {experiment.reading!r}; inputs: the plant's ankle angle and muscle "
         "tensions, outputs: the motor-neuron voltages (mV)",
         IDENTIFIER,
-        DefaultExperiment(0.0, experiment.duration_s, interval=sim.communication_step_ms / 1000.0),
+        DefaultExperiment(0.0, experiment.duration_s, interval=sim.communication_step_s),
     )
     dependencies = [[] for _ in model.outputs]  # the outputs are voltages: no direct feed-through
     xml = model_description_xml(

@@ -1,7 +1,7 @@
 /* The physical limit of a closed-loop trial: the arithmetic of each communication step with no FMI layer,
  * no master and no bookkeeping, in one tight loop over P runs. Compiled with the plant FMU's own generated
  * equations (model_equations.c, model_info.h, rosenbrock.c from its sources/) and the SNS communication step
- * over lanes (sns_comm_lanes, pipeline/cosim/lanes.py); pipeline/bench/floor.py builds and times it.
+ * over lanes (sns_comm_lanes, pipeline/cosim/lanes.py); analysis/bench_floor.py builds and times it.
  *
  * Per communication step: every run's plant advances one step of h, then every run's SNS advances with the
  * outputs from the step's start (the compiled path's scheme). Two plant variants:

@@ -1,4 +1,4 @@
-"""``python -m pipeline bench``: time the evaluation paths and the optimization, write results.json.
+"""``python -m analysis bench``: time the evaluation paths and the optimization, write results.json.
 
 Measured in one run on this machine (ratios against the naive loop are the headline; absolute times move
 with the machine's load):
@@ -8,13 +8,13 @@ with the machine's load):
 - compiled: the master's loop in C over the same FMU instances (pipeline.cosim.compiled), P = 1..80, and
   with the passive controller (the FMU's step alone);
 - the physical limit: the same closed loop's arithmetic in one tight C loop with no FMI layer
-  (pipeline/bench/floor.py): the bare integration formula, and the FMU's integrator without FMI;
+  (analysis/bench_floor.py): the bare integration formula, and the FMU's integrator without FMI;
 - the steps' and integrators' accuracy: 60 s trials against a reference at 0.25 ms / 0.05 ms
-  (pipeline/bench/accuracy.py);
+  (analysis/bench_accuracy.py);
 - the reset: what starting a batch of runs (resetting and initializing the FMU instances, the SNS's
   steady state) costs against the batch;
 - workers: a swarm evaluated on 1 and 2 worker processes;
-- Dask: the per-epoch overhead of a local Dask cluster (pipeline.optimize.cluster) against the local
+- Dask: the per-epoch overhead of a local Dask cluster (pipeline.cluster) against the local
   pool with as many worker processes, on the paper's swarm with 2 s and 60 s trials (median of 9
   alternating epochs);
 - Peterka's protocol (analysis.protocol) on the FSA design through the driven-platform plant: the paper
@@ -45,15 +45,15 @@ import numpy as np
 from fmu.freshness import DEFAULT_PLANT_FMU
 from pipeline.cosim.runfiles import write_json
 
-from .accuracy import step_accuracy
-from .floor import VARIANTS, floor_seconds
+from .bench_accuracy import step_accuracy
+from .bench_floor import VARIANTS, floor_seconds
 
 NAIVE = "naive (fmpy high-level, unbatched SNS)"
 
 
 def search_steps() -> dict[str, float]:
     """The paper profile's search steps and FMU tolerance (the profile owns them)."""
-    from pipeline.optimize.profile import load_profile
+    from pipeline.profile import load_profile
 
     sim = load_profile("paper").experiment.simulation
     return {k: getattr(sim, k) for k in ("communication_step_ms", "sns_step_ms", "fmu_tolerance")}
@@ -108,7 +108,7 @@ def naive_loop(fmu_path: Path, duration_s: float) -> tuple[float, float]:
         slave.enterInitializationMode()
         slave.exitInitializationMode()
         params = net.parameters(None)
-        h = x.simulation.communication_step_ms / 1000.0
+        h = x.simulation.communication_step_s
         n_sub = x.simulation.sns_substeps
         dt = x.simulation.communication_step_ms / n_sub
         outs = ["ankle_angle", "tension_cw", "tension_ccw"]
@@ -193,7 +193,7 @@ def _epoch_seconds(evaluator, X) -> float:
 def swarm_seconds(
     fmu_path: Path, workers: int, n_particles: int, duration_s: float, backend: str, **steps
 ) -> float:
-    from pipeline.optimize.evaluate import SwarmEvaluator
+    from pipeline.optimize.swarm_evaluator import SwarmEvaluator
 
     x = _experiment(duration_s, **steps)
     X = _swarm(fmu_path, x, n_particles)
@@ -205,7 +205,7 @@ def swarm_seconds(
 def dask_overhead(fmu_path: Path, workers: int, n_particles: int, duration_s: float, repeats: int, **steps):
     """Per-epoch wall time of the same swarm on the local pool and on a local Dask cluster of as many
     worker processes, epochs alternating between the two (so that the machine's load hits both alike)."""
-    from pipeline.optimize.evaluate import SwarmEvaluator
+    from pipeline.optimize.swarm_evaluator import SwarmEvaluator
 
     x = _experiment(duration_s, **steps)
     X = _swarm(fmu_path, x, n_particles)
@@ -231,7 +231,7 @@ def prts_protocol(driven_fmu: Path) -> dict:
     pipeline runs it), with the co-simulations' share and the time they simulate."""
     from analysis.protocol import run_protocol
     from pipeline.cosim.master import ClosedLoop
-    from pipeline.optimize.profile import load_profile
+    from pipeline.profile import load_profile
 
     profile = load_profile("paper")
     protocol = profile.protocol
@@ -302,7 +302,7 @@ def run(args: argparse.Namespace) -> int:
     from fmu.freshness import require_current_fmu
     from pipeline.cosim.compiled import CompiledClosedLoop
     from pipeline.cosim.master import ClosedLoop
-    from pipeline.optimize.profile import load_profile
+    from pipeline.profile import load_profile
 
     require_current_fmu(args.fmu)
     require_current_fmu(args.driven_fmu)
