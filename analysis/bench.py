@@ -349,7 +349,7 @@ def run(args: argparse.Namespace) -> int:
     naive = results["timings"][NAIVE]["cpu_us_per_simulated_ms_per_set"]
     for entry in results["timings"].values():
         entry["speedup_vs_naive_per_simulated_second"] = naive / entry["cpu_us_per_simulated_ms_per_set"]
-    results["step_accuracy"] = step_accuracy(fmu, args.out.parent / "step_accuracy")
+    results["step_accuracy"] = step_accuracy(fmu)
     results["reset"] = reset_cost(fmu, 10, **search)
 
     one = swarm_seconds(fmu, 1, 40, 5.0, "compiled", **search)
@@ -414,7 +414,7 @@ def run(args: argparse.Namespace) -> int:
         )
     for row in results["step_accuracy"]["rows"]:
         print(
-            f"accuracy {row['reading']:17s} {row['parameters']:5s} {row['integrator']:31s} "
+            f"accuracy {row['reading']:17s} {row['parameters']:5s} "
             f"{row['communication_step_ms']:g}/{row['sns_step_ms']:g} ms tol {row['fmu_tolerance']:g}: "
             f"max |angle diff| {row['max_body_angle_difference_deg']:.2e} deg, cost {row['cost']:.5f} "
             f"({100 * row['cost_relative_difference']:+.3f} %)"

@@ -1,14 +1,11 @@
-"""The accuracy of the faster steps and integrator: 60 s trials against a reference at tight steps.
+"""The accuracy of the faster steps and tolerance: 60 s trials against a reference at tight steps.
 
 For each step setting (communication step, SNS step, FMU tolerance) a 60 s trial of the fsa experiment
 runs on the compiled path with the study's two parameter sets (Hilts, the FSA seed; PSO, the study's
-optimum), through the shipped FMU (the Rosenbrock-W method, fmu/c/rosenbrock.h) and through the same FMU
-rebuilt with a fresh Jacobian at every step (ROS_JACOBIAN_MAX_AGE = 1: the classic Rosenbrock method it
-replaced). Each is compared with the reference run at 0.25 ms / 0.05 ms and tolerance 1e-8: the largest
-body-angle difference and the cost. Two readings: the default one (whose Hilts run is erratic: tiny
-differences grow, docs/replication.md) and the first reconstruction (smooth), where the differences
-measure the steps and the integrator.
-"""
+optimum), through the shipped FMU, and is compared with the reference run at 0.25 ms / 0.05 ms and
+tolerance 1e-8: the largest body-angle difference and the cost. Two readings: the default one (whose Hilts
+run is erratic: tiny differences grow, docs/replication.md) and the first reconstruction (smooth), where
+the differences measure the steps and the integrator."""
 
 from __future__ import annotations
 
@@ -18,7 +15,6 @@ from pathlib import Path
 
 import numpy as np
 
-from fmu.build import rebuilt_with
 from pipeline.cosim.compiled import CompiledClosedLoop
 from pipeline.cosim.experiment import load_experiment, shortened
 from pipeline.sns.balance import STUDY_HILTS, STUDY_PSO
@@ -55,38 +51,28 @@ def _largest(difference: np.ndarray) -> float:
     return float(np.max(np.abs(difference)))
 
 
-def step_accuracy(fmu: Path, work_dir: Path) -> dict:
-    """The table (module docstring): one row per reading, integrator and setting."""
-    classic = rebuilt_with(fmu, work_dir / "classic_rosenbrock.fmu", {"ROS_JACOBIAN_MAX_AGE": "1"})
-    integrators = {"Rosenbrock-W (shipped)": fmu, "Rosenbrock, Jacobian every step": classic}
+def step_accuracy(fmu: Path) -> dict:
+    """The table (module docstring): one row per reading, setting and parameter set."""
     rows = []
     for reading in READINGS:
         reference = _trial(fmu, reading, REFERENCE)
         for setting in SETTINGS:
-            runs = {integrator: _trial(path, reading, setting) for integrator, path in integrators.items()}
-            classic_run = runs["Rosenbrock, Jacobian every step"]
-            for integrator, run in runs.items():
-                for k, name in enumerate(PARAMETER_SETS):
-                    rows.append(
-                        {
-                            "reading": reading,
-                            "parameters": name,
-                            "integrator": integrator,
-                            "communication_step_ms": setting[0],
-                            "sns_step_ms": setting[1],
-                            "fmu_tolerance": setting[2],
-                            "cpu_s_per_trial": run["cpu_s"] / len(PARAMETER_SETS),
-                            "max_body_angle_difference_deg": _largest(
-                                run["angle"][k] - reference["angle"][k]
-                            ),
-                            "max_body_angle_difference_to_classic_deg": _largest(
-                                run["angle"][k] - classic_run["angle"][k]
-                            ),
-                            "cost": run["costs"][k],
-                            "reference_cost": reference["costs"][k],
-                            "cost_relative_difference": run["costs"][k] / reference["costs"][k] - 1.0,
-                        }
-                    )
+            run = _trial(fmu, reading, setting)
+            for k, name in enumerate(PARAMETER_SETS):
+                rows.append(
+                    {
+                        "reading": reading,
+                        "parameters": name,
+                        "communication_step_ms": setting[0],
+                        "sns_step_ms": setting[1],
+                        "fmu_tolerance": setting[2],
+                        "cpu_s_per_trial": run["cpu_s"] / len(PARAMETER_SETS),
+                        "max_body_angle_difference_deg": _largest(run["angle"][k] - reference["angle"][k]),
+                        "cost": run["costs"][k],
+                        "reference_cost": reference["costs"][k],
+                        "cost_relative_difference": run["costs"][k] / reference["costs"][k] - 1.0,
+                    }
+                )
     return {
         "reference": {
             "communication_step_ms": REFERENCE[0],

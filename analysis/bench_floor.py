@@ -3,8 +3,8 @@
 `floor_seconds` compiles c/bench_floor.c with the plant FMU's own generated equations and integrator (its
 sources/) and the SNS communication step over lanes (the compiled path's generated code), starts every run
 where the compiled path starts it, and times n steps of P runs in C (CPU time). Two variants: the bare
-integration formula (the least arithmetic of a step: two right-hand sides, two 4x4 solves, the outputs;
-the Jacobian every ROS_JACOBIAN_MAX_AGE steps) and the FMU's adaptive integrator without the FMI layer.
+integration formula (the least arithmetic of a step: the Jacobian, two right-hand sides, two 4x4 solves,
+the outputs) and the FMU's adaptive integrator without the FMI layer.
 """
 
 from __future__ import annotations

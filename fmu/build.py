@@ -362,31 +362,5 @@ def write_fmu(
     return fmu_path
 
 
-def rebuilt_with(fmu_path: Path, out_path: Path, defines: dict[str, str]) -> Path:
-    """A copy of an FMU at out_path whose binary is rebuilt from its shipped sources with these macro
-    definitions (such as ROS_JACOBIAN_MAX_AGE=1, the classic Rosenbrock method), for comparisons."""
-    with tempfile.TemporaryDirectory(prefix="rebuild-") as tmp:
-        root = Path(tmp)
-        with zipfile.ZipFile(fmu_path) as archive:
-            archive.extractall(root)
-        binaries = list((root / "binaries").rglob("*.so"))
-        if len(binaries) != 1 or not (root / "sources" / UNITY_FILE).is_file():
-            raise ValueError(f"{fmu_path} is not an FMU of this builder (one binary, sources/{UNITY_FILE})")
-        flags = tuple(f"-D{name}={value}" for name, value in defines.items())
-        compile_shared_library(
-            [root / "sources" / UNITY_FILE],
-            binaries[0],
-            [root / "sources"],
-            hide_symbols=True,
-            extra_flags=flags,
-        )
-        out_path.parent.mkdir(parents=True, exist_ok=True)
-        with zipfile.ZipFile(out_path, "w", zipfile.ZIP_DEFLATED) as archive:
-            for path in sorted(root.rglob("*")):
-                if path.is_file():
-                    archive.write(path, path.relative_to(root).as_posix())
-    return out_path
-
-
 def tool_name() -> str:
     return f"balance-fmu builder (pymoca {pymoca.__version__}, CasADi {ca.__version__})"

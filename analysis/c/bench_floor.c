@@ -6,8 +6,9 @@
  * Per communication step: every run's plant advances one step of h, then every run's SNS advances with the
  * outputs from the step's start (the compiled path's scheme). Two plant variants:
  *   FLOOR_BARE        the integration formula's own arithmetic only: one Rosenbrock-W step of h (two
- *                     right-hand sides, two solves with W factored once, the Jacobian evaluated every
- *                     ROS_JACOBIAN_MAX_AGE steps as the FMU's integrator holds it) and the outputs at its end;
+ *                     right-hand sides, the Jacobian and W factored once, two solves: the FMU's integrator
+ *                     evaluates the Jacobian at the start of every communication step) and the outputs at
+ *                     its end;
  *   FLOOR_INTEGRATOR  the FMU's adaptive integrator (ros_integrate: error estimate, step-size control) and
  *                     the outputs evaluated with the end point's derivatives, as the FMU does. */
 #define _POSIX_C_SOURCE 199309L /* clock_gettime */
@@ -101,13 +102,12 @@ double floor_run(int variant, int P, long n_steps, double h, double rtol, const 
     double *x = malloc(sizeof(double) * NX * P), *u = malloc(sizeof(double) * 2 * P);
     double *z = malloc(sizeof(double) * LEN(NZ) * P);
     double *jacobian = malloc(sizeof(double) * (NX * NX + NX) * P), *w = malloc(sizeof(double) * NX * NX * P);
-    double *memory = calloc((size_t)ROS_MEMORY_DOUBLES(NX) * P, sizeof(double));
     /* the integrator's workspace and step suggestion per run, as each FMU instance has its own */
     double *ros_work = calloc((size_t)ROS_WORK_DOUBLES(NX) * P, sizeof(double)), *h_next = malloc(sizeof(double) * P);
     size_t *pivots = malloc(sizeof(size_t) * LEN(NX) * P);
     double *lanes = malloc(sizeof(double) * stride * (2 * n_neurons + n_y + n_params + n_numbers + 2));
     Plant *plant = malloc(sizeof(Plant));
-    if (!x || !u || !z || !jacobian || !w || !memory || !ros_work || !h_next || !pivots || !lanes || !plant)
+    if (!x || !u || !z || !jacobian || !w || !ros_work || !h_next || !pivots || !lanes || !plant)
         return -2.0;
     double *V_lanes = lanes, *V_next = V_lanes + stride * n_neurons, *y_lanes = V_next + stride * n_neurons;
     double *p_lanes = y_lanes + stride * n_y, *q_lanes = p_lanes + stride * n_params;
@@ -141,10 +141,8 @@ double floor_run(int variant, int P, long n_steps, double h, double rtol, const 
             if (variant == FLOOR_BARE) {
                 double *ji = jacobian + i * (NX * NX + NX), *wi = w + i * NX * NX;
                 double f[NX], k1[NX], k2[NX], mid[NX];
-                if (k % ROS_JACOBIAN_MAX_AGE == 0) {
-                    failed |= call(plant, eq_ode_jacobian, t, xi, ji, ji + NX * NX);
-                    factor(wi, ji, h * d);
-                }
+                failed |= call(plant, eq_ode_jacobian, t, xi, ji, ji + NX * NX);
+                factor(wi, ji, h * d);
                 failed |= call(plant, eq_ode, t, xi, f, NULL);
                 for (int r = 0; r < NX; r++) k1[r] = f[r] + h * d * ji[NX * NX + r];
                 solve(wi, k1);
@@ -159,8 +157,8 @@ double floor_run(int variant, int P, long n_steps, double h, double rtol, const 
                 double ti = t;
                 long steps = 0;
                 int end_evaluated = 0;
-                failed |= ros_integrate(NX, &prob, &ws, memory + i * ROS_MEMORY_DOUBLES(NX), &ti, t + h, xi,
-                                        h_next + i, &steps, &end_evaluated) != ROS_OK;
+                failed |= ros_integrate(NX, &prob, &ws, &ti, t + h, xi, h_next + i, &steps,
+                                        &end_evaluated) != ROS_OK;
                 if (!end_evaluated) failed |= call(plant, eq_algebraic, t + h, xi, zi, NULL);
             }
         }
@@ -179,7 +177,7 @@ double floor_run(int variant, int P, long n_steps, double h, double rtol, const 
     clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &end);
     *checksum = 0.0;
     for (int i = 0; i < P; i++) *checksum += fabs(x[i * NX]);
-    free(x), free(u), free(z), free(jacobian), free(w), free(memory), free(ros_work), free(h_next), free(pivots);
+    free(x), free(u), free(z), free(jacobian), free(w), free(ros_work), free(h_next), free(pivots);
     free(lanes), free(plant);
     if (failed || !isfinite(*checksum)) return -3.0;
     return (end.tv_sec - start.tv_sec) + 1e-9 * (end.tv_nsec - start.tv_nsec);

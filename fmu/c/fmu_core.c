@@ -32,7 +32,7 @@ typedef pthread_mutex_t RegistryLock;
 #define registry_lock_release(l) pthread_mutex_unlock(l)
 #endif
 
-#define STATE_MAGIC "BALFMUS3"
+#define STATE_MAGIC "BALFMUS2"
 #define TOKEN_SIZE 64
 
 /* Everything that defines the simulation state: what an FMU state saves and serializes. */
@@ -47,7 +47,6 @@ typedef struct {
     double xd[LEN(NXD)];
     double u[LEN(NU)];
     double p[LEN(NP)];
-    double memory[LEN(MODEL_MEMORY_DOUBLES)]; /* what the model kind keeps between steps (model.h) */
 } ModelData;
 
 /* An FMU state handed out by core_get_state/core_deserialize: a node of its instance's list. */
@@ -72,7 +71,6 @@ struct Instance {
     double xdot[LEN(NX)];
     double x_backup[LEN(NX)];
     double xd_backup[LEN(NXD)];
-    double memory_backup[LEN(MODEL_MEMORY_DOUBLES)];
     double xd_initial[LEN(NXD)]; /* Initialization Mode: the discrete states initialization determines */
     int pc_valid, z_valid, xdot_valid, initial_valid;
     ModelWork *work;
@@ -332,7 +330,6 @@ static void set_start_values(Instance *inst) {
     for (int i = 0; i < NXD; i++) d->xd[i] = XD_START[i];
     for (int i = 0; i < NU; i++) d->u[i] = U_START[i];
     for (int i = 0; i < NP; i++) d->p[i] = P_START[i];
-    memset(d->memory, 0, sizeof d->memory);
     inst->pc_valid = 0;
     invalidate(inst);
 }
@@ -619,8 +616,6 @@ static CoreStatus check_state(Instance *inst, const char *fn, const ModelData *s
         }
         if (!isfinite(value)) return core_fail(inst, "%s: the state's '%s' = %g is not finite", fn, v->name, value);
     }
-    const int bad = first_non_finite(s->memory, MODEL_MEMORY_DOUBLES);
-    if (bad >= 0) return core_fail(inst, "%s: the state's integrator memory [%d] is not finite", fn, bad);
     return CORE_OK;
 }
 
@@ -796,16 +791,13 @@ CoreStatus core_do_step(Instance *inst, const char *fn, double t, double h) {
     if (update_calculated(inst, fn) != CORE_OK) return CORE_ERROR;
     memcpy(inst->x_backup, inst->d.x, sizeof inst->x_backup);
     memcpy(inst->xd_backup, inst->d.xd, sizeof inst->xd_backup);
-    memcpy(inst->memory_backup, inst->d.memory, sizeof inst->memory_backup);
     ModelValues v = values_of(inst);
-    ModelStep step = {inst->d.rtol, inst->atol, inst->d.h_next, inst->d.memory, inst->xdot, inst->z, 0,
-                      inst->d.time, 0};
+    ModelStep step = {inst->d.rtol, inst->atol, inst->d.h_next, inst->xdot, inst->z, 0, inst->d.time, 0};
     const char *failure = model_do_step(inst->work, &v, t + h, h, &step);
     invalidate(inst);
     if (failure != NULL) {
         memcpy(inst->d.x, inst->x_backup, sizeof inst->x_backup);
         memcpy(inst->d.xd, inst->xd_backup, sizeof inst->xd_backup);
-        memcpy(inst->d.memory, inst->memory_backup, sizeof inst->memory_backup);
         core_log(inst, CORE_DISCARD, "logStatusDiscard",
                  "%s: the step from t = %.17g to %.17g failed at t = %.17g after %ld internal steps: %s; "
                  "the FMU stays at t = %.17g",

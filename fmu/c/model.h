@@ -76,7 +76,6 @@ typedef struct {
     double rtol;         /* relative tolerance */
     const double *atol;  /* absolute tolerances, NX values */
     double h_next;       /* in: the integrator's step suggestion from the last step (0 when unknown); out: the next */
-    double *memory;      /* MODEL_MEMORY_DOUBLES doubles the model kind keeps between steps in the FMU state */
     double *xdot, *z;    /* NX and NZ values: out, the derivatives and algebraic variables at the end point ... */
     int end_values;      /* ... when this is set to 1 (the kind evaluated them on the way) */
     double failed_at;    /* out, on failure: the time reached */
@@ -85,13 +84,9 @@ typedef struct {
 
 /* Co-simulation: advance v->x and v->xd from v->time to t_end, a communication step of h, with the inputs
  * held. Returns NULL, or a message (a static string) saying why the step failed, with step->failed_at the
- * time it reached. The core restores the states and the memory after a failure. A message is a static
- * string or lives in the work memory (valid until the next call).
- *
- * Each model kind defines MODEL_MEMORY_DOUBLES (its .c file comes before the core in the unity build): the
- * size of the memory it keeps in the FMU state (saved, restored and serialized with the state, so that a
- * restored state continues bit for bit; zeros after instantiation and reset; the core refuses a restored
- * state whose memory is not finite, and the kind must cope with any finite content). */
+ * time it reached. The core restores the states after a failure. A message is a static string or lives in
+ * the work memory (valid until the next call). The result depends on the values, t_end, h and the step
+ * suggestion only: a kind keeps nothing else between steps. */
 const char *model_do_step(ModelWork *work, ModelValues *v, double t_end, double h, ModelStep *step);
 
 #endif

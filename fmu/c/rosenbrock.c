@@ -11,9 +11,6 @@
 #define UNROLLED
 #endif
 
-/* memory: [0] a Jacobian is held, [1] its age, then df/dx and df/dt */
-enum { MEM_VALID = 0, MEM_AGE = 1, MEM_JACOBIAN = 2 };
-
 const char *ros_message(int code) {
     switch (code) {
     case ROS_OK: return "ok";
@@ -89,34 +86,17 @@ static int finish(int code, double h_suggest, double *h, long steps, long *steps
     return code;
 }
 
-/* W = I - hh d A factored into ws (lu, pivots), unless it already holds exactly that one. -1: singular. */
-static inline int factor_w(RosWorkspace *ws, size_t n, const double *jac, double hh, double d) {
-    double *lu = ws->work + 8 * n, *key = lu + n * n, *key_h = key + n * n, *key_valid = key_h + 1;
-    if (*key_valid == 1.0 && *key_h == hh && memcmp(key, jac, n * n * sizeof(double)) == 0) return 0;
-    for (size_t j = 0; j < n; j++)
-        for (size_t i = 0; i < n; i++) lu[j * n + i] = (i == j ? 1.0 : 0.0) - hh * d * jac[j * n + i];
-    *key_valid = 0.0;
-    if (lu_factor(lu, n, ws->pivots) != 0) return -1;
-    memcpy(key, jac, n * n * sizeof(double));
-    *key_h = hh;
-    *key_valid = 1.0;
-    return 0;
-}
-
-int ros_integrate(const size_t n, const RosProblem *prob, RosWorkspace *ws, double *memory, double *t, double t_end,
-                  double *x, double *h, long *steps_taken, int *end_evaluated) {
+int ros_integrate(const size_t n, const RosProblem *prob, RosWorkspace *ws, double *t, double t_end, double *x,
+                  double *h, long *steps_taken, int *end_evaluated) {
     const double d = 1.0 / (2.0 + sqrt(2.0));
     const double e32 = 6.0 + sqrt(2.0);
     double *f0 = ws->work, *f1 = f0 + n, *f2 = f1 + n, *k1 = f2 + n, *k2 = k1 + n, *k3 = k2 + n;
     double *xnew = k3 + n, *tmp = xnew + n;
-    const double *lu = tmp + n;
-    double *jac = memory + MEM_JACOBIAN; /* df/dx, n x n column-major, then df/dt */
+    double *lu = tmp + n;       /* W = I - hh d J, factored */
+    double *jac = lu + n * n;   /* J = df/dx, n x n column-major, then df/dt */
     double *dfdt = jac + n * n;
     long steps = 0;
     double h_suggest = *h;
-    /* a held Jacobian is used while steps succeed with it, up to its age limit; a memory that holds anything
-     * else (zeros: none yet) makes the first step evaluate one */
-    int refresh = !(memory[MEM_VALID] == 1.0 && memory[MEM_AGE] >= 0.0 && memory[MEM_AGE] < ROS_JACOBIAN_MAX_AGE);
 
     *end_evaluated = 0;
     if (!(t_end > *t)) return ROS_OK;
@@ -135,15 +115,8 @@ int ros_integrate(const size_t n, const RosProblem *prob, RosWorkspace *ws, doub
     }
 
     while (*t < t_end) {
-        if (refresh) {
-            if (prob->jac(prob->ctx, *t, x, jac, dfdt) != 0 || !ros_all_finite(jac, n * n) || !ros_all_finite(dfdt, n)) {
-                memory[MEM_VALID] = 0.0;
-                return finish(ROS_MODEL_FAILED, h_suggest, h, steps, steps_taken);
-            }
-            memory[MEM_VALID] = 1.0;
-            memory[MEM_AGE] = 0.0;
-            refresh = 0;
-        }
+        if (prob->jac(prob->ctx, *t, x, jac, dfdt) != 0 || !ros_all_finite(jac, n * n) || !ros_all_finite(dfdt, n))
+            return finish(ROS_MODEL_FAILED, h_suggest, h, steps, steps_taken);
         for (;;) {
             if (steps >= prob->max_steps) return finish(ROS_TOO_MANY_STEPS, h_suggest, h, steps, steps_taken);
             const double remaining = t_end - *t;
@@ -151,15 +124,12 @@ int ros_integrate(const size_t n, const RosProblem *prob, RosWorkspace *ws, doub
             /* take the rest of the interval when the suggested step reaches (or nearly reaches) its end */
             const int last = h_suggest >= remaining - resolution;
             const double hh = last ? remaining : h_suggest;
-            const int fresh = memory[MEM_AGE] == 0.0; /* the Jacobian is the one at this point */
             if (hh <= resolution) return finish(ROS_STEP_TOO_SMALL, h_suggest, h, steps, steps_taken);
             steps++;
 
-            if (factor_w(ws, n, jac, hh, d) != 0) {
-                if (!fresh) {
-                    refresh = 1;
-                    break;
-                }
+            for (size_t j = 0; j < n; j++)
+                for (size_t i = 0; i < n; i++) lu[j * n + i] = (i == j ? 1.0 : 0.0) - hh * d * jac[j * n + i];
+            if (lu_factor(lu, n, ws->pivots) != 0) {
                 h_suggest = 0.5 * hh;
                 continue;
             }
@@ -208,17 +178,9 @@ int ros_integrate(const size_t n, const RosProblem *prob, RosWorkspace *ws, doub
                 /* a step shortened to hit t_end says little about a larger one: keep the suggestion */
                 if (!(last && hh < h_suggest && factor >= 1.0)) h_suggest = hh * factor;
                 if (prob->h_max > 0.0 && h_suggest > prob->h_max) h_suggest = prob->h_max;
-                memory[MEM_AGE] += 1.0;
-                refresh = memory[MEM_AGE] >= ROS_JACOBIAN_MAX_AGE;
                 break;
             }
-            /* rejected: retry from the same point with a smaller step, and with the Jacobian of this point
-             * when the one held is older */
-            h_suggest = hh * factor;
-            if (!fresh) {
-                refresh = 1;
-                break;
-            }
+            h_suggest = hh * factor; /* rejected: retry from the same point; the Jacobian stays valid */
         }
     }
     return finish(ROS_OK, h_suggest, h, steps, steps_taken);

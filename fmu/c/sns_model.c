@@ -19,9 +19,6 @@
 #include "model_equations.h"
 #include "model_info.h"
 
-/* nothing is kept between steps but the states */
-#define MODEL_MEMORY_DOUBLES 0
-
 #define MS_PER_S 1000.0
 /* the communication step must be a whole number of SNS steps within this relative rounding */
 #define STEP_RATIO_TOLERANCE 1e-9
