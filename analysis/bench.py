@@ -9,7 +9,7 @@ with the machine's load):
   with the passive controller (the FMU's step alone);
 - the physical limit: the same closed loop's arithmetic in one tight C loop with no FMI layer
   (analysis/bench_floor.py): the bare integration formula, and the FMU's integrator without FMI;
-- the steps' and integrators' accuracy: 60 s trials against a reference at 0.25 ms / 0.05 ms
+- the search steps' and tolerance's accuracy: 60 s trials against a reference at 0.25 ms / 0.05 ms
   (analysis/bench_accuracy.py);
 - the reset: what starting a batch of runs (resetting and initializing the FMU instances, the SNS's
   steady state) costs against the batch;
