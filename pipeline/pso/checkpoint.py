@@ -33,23 +33,23 @@ class CheckpointMismatchError(CheckpointError):
     """A valid checkpoint that belongs to a different run (problem or hyperparameters differ)."""
 
 
-def encode_checkpoint(result, rng_state):
-    """The bytes of a checkpoint holding ``result`` and the generator state that follows it."""
-    if rng_state.get("bit_generator") != BIT_GENERATOR:
-        raise ValueError(f"rng_state is for {rng_state.get('bit_generator')!r}; expected {BIT_GENERATOR!r}")
-    payload = json.dumps(
-        {"result": result.to_dict(), "rng_state": rng_state},
-        sort_keys=True,
-        separators=(",", ":"),
-        allow_nan=False,
-    ).encode("utf-8")
+def encode_envelope(format_name, version, body):
+    """The bytes of a checksummed checkpoint of any optimizer: the header line, then ``body`` as JSON."""
+    payload = json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=False).encode("utf-8")
     header = {
-        "format": FORMAT,
-        "version": VERSION,
+        "format": format_name,
+        "version": version,
         "payload_bytes": len(payload),
         "payload_sha256": hashlib.sha256(payload).hexdigest(),
     }
     return json.dumps(header, sort_keys=True, separators=(",", ":")).encode("ascii") + b"\n" + payload
+
+
+def encode_checkpoint(result, rng_state):
+    """The bytes of a checkpoint holding ``result`` and the generator state that follows it."""
+    if rng_state.get("bit_generator") != BIT_GENERATOR:
+        raise ValueError(f"rng_state is for {rng_state.get('bit_generator')!r}; expected {BIT_GENERATOR!r}")
+    return encode_envelope(FORMAT, VERSION, {"result": result.to_dict(), "rng_state": rng_state})
 
 
 def save_checkpoint(path, result, rng_state):
@@ -61,21 +61,23 @@ def _refuse_constant(name):
     raise ValueError(f"non-finite number {name} in JSON")
 
 
-def decode_checkpoint(data, source="checkpoint"):
-    """Parse and verify checkpoint bytes. Returns ``(result, rng_state)``; raises :class:`CheckpointError`."""
+def decode_envelope(data, format_name, version, source="checkpoint"):
+    """Parse and verify the bytes of :func:`encode_envelope`; returns the body.
+
+    Raises :class:`CheckpointError` for a truncated, corrupted or foreign file."""
     newline = data.find(b"\n")
     if newline < 0:
-        raise CheckpointError(f"{source}: no header line; the file is truncated or not a PSO checkpoint")
+        raise CheckpointError(f"{source}: no header line; the file is truncated or not a checkpoint")
     try:
         header = json.loads(data[:newline].decode("ascii"))
     except (UnicodeDecodeError, ValueError) as exc:
         raise CheckpointError(f"{source}: unreadable header ({exc}); the file is corrupted") from exc
-    if not isinstance(header, dict) or header.get("format") != FORMAT:
-        raise CheckpointError(f"{source}: not a PSO checkpoint (header {header!r})")
-    if header.get("version") != VERSION:
+    if not isinstance(header, dict) or header.get("format") != format_name:
+        raise CheckpointError(f"{source}: not a {format_name} (header {header!r})")
+    if header.get("version") != version:
         raise CheckpointError(
             f"{source}: checkpoint format version {header.get('version')!r}; "
-            f"this code reads version {VERSION}"
+            f"this code reads version {version}"
         )
     expected_size, expected_sha = header.get("payload_bytes"), header.get("payload_sha256")
     if not isinstance(expected_size, int) or not isinstance(expected_sha, str):
@@ -94,7 +96,15 @@ def decode_checkpoint(data, source="checkpoint"):
         )
     # From here on the bytes are exactly what we wrote; failures below mean a bug or a forged file.
     try:
-        body = json.loads(payload.decode("utf-8"), parse_constant=_refuse_constant)
+        return json.loads(payload.decode("utf-8"), parse_constant=_refuse_constant)
+    except ValueError as exc:
+        raise CheckpointError(f"{source}: checksum is valid but the content is inconsistent: {exc}") from exc
+
+
+def decode_checkpoint(data, source="checkpoint"):
+    """Parse and verify checkpoint bytes. Returns ``(result, rng_state)``; raises :class:`CheckpointError`."""
+    body = decode_envelope(data, FORMAT, VERSION, source)
+    try:
         result = PSOResult.from_dict(body["result"])
         rng_state = body["rng_state"]
         generator = np.random.Generator(np.random.PCG64())

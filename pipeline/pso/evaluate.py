@@ -62,3 +62,62 @@ class ParticleEvaluator:
             if error is not None:
                 logger.warning("cost function raised for particle %d (its cost becomes NaN): %s", i, error)
         return np.array([value for value, _ in outcomes], dtype=float)
+
+
+def _format_params(names, x):
+    return ", ".join(f"{name}={value!r}" for name, value in zip(names, x.tolist(), strict=True))
+
+
+class PenalizedCosts:
+    """An optimizer's view of ``evaluate(X) -> costs``: checked, with non-finite costs replaced by the
+    penalty and logged with the parameters (one owner of that policy for PSO and CMA-ES).
+
+    ``member`` names a row of ``X`` in the messages ("particle", "candidate"); ``owner`` names the setting
+    to raise when a finite cost reaches the penalty (e.g. "PSOConfig.penalty").
+    """
+
+    def __init__(self, evaluate, penalty, names, member="particle", owner="PSOConfig.penalty"):
+        self.evaluate, self.penalty, self.names = evaluate, penalty, names
+        self.member, self.owner = member, owner
+        self._penalty_warned = False
+
+    def __call__(self, x, epoch):
+        """(costs with the penalty in place of non-finite ones, mask of the penalized rows) of ``x``."""
+        n = len(x)
+        # The callback gets a read-only copy: it cannot alter the optimizer's state, even by mistake.
+        view = np.array(x, dtype=float)
+        view.flags.writeable = False
+        returned = self.evaluate(view)
+        try:
+            raw = np.array(returned, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"evaluate must return {n} numbers, got {returned!r}") from exc
+        if raw.shape != (n,):
+            raise ValueError(
+                f"evaluate returned shape {raw.shape}; expected ({n},), one cost per {self.member}"
+            )
+        penalized = ~np.isfinite(raw)
+        for i in np.flatnonzero(penalized):
+            logger.warning(
+                "epoch %d, %s %d: cost %r is not finite, penalized with %r; parameters: %s",
+                epoch,
+                self.member,
+                i,
+                float(raw[i]),
+                self.penalty,
+                _format_params(self.names, view[i]),
+            )
+        if penalized.all():
+            logger.error("epoch %d: every %s was penalized; the cost function is failing", epoch, self.member)
+        valid = raw[~penalized]
+        if not self._penalty_warned and valid.size and valid.max() >= self.penalty:
+            self._penalty_warned = True
+            logger.warning(
+                "a finite cost %r reaches the penalty %r: failed %ss can look as good as working ones; "
+                "raise %s",
+                float(valid.max()),
+                self.penalty,
+                self.member,
+                self.owner,
+            )
+        return np.where(penalized, self.penalty, raw), penalized

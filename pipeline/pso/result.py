@@ -240,14 +240,20 @@ class PSOResult:
             return cls.from_dict(json.load(f))
 
     def write_history_csv(self, path):
-        """Write the history: columns ``epoch, best_cost, mean_cost, spread, n_penalized, best:<name>...``.
+        """Write the history (:func:`write_history_csv`)."""
+        write_history_csv(path, self.problem.names, self.history)
 
-        Floats are written with ``repr`` (exact round trip); a NaN mean cost is written ``nan``.
-        """
-        buffer = io.StringIO()
-        writer = csv.writer(buffer)
-        writer.writerow(list(HISTORY_COLUMNS) + [f"best:{name}" for name in self.problem.names])
-        for r in self.history:
-            scalars = [r.epoch, repr(r.best_cost), repr(r.mean_cost), repr(r.spread), r.n_penalized]
-            writer.writerow(scalars + [repr(v) for v in r.best_position])
-        atomic_write_text(path, buffer.getvalue())
+
+def write_history_csv(path, names, history):
+    """Write a history of :class:`EpochRecord`: columns ``epoch, best_cost, mean_cost, spread,
+    n_penalized, best:<name>...``.
+
+    Floats are written with ``repr`` (exact round trip); a NaN mean cost is written ``nan``.
+    """
+    buffer = io.StringIO()
+    writer = csv.writer(buffer)
+    writer.writerow(list(HISTORY_COLUMNS) + [f"best:{name}" for name in names])
+    for r in history:
+        scalars = [r.epoch, repr(r.best_cost), repr(r.mean_cost), repr(r.spread), r.n_penalized]
+        writer.writerow(scalars + [repr(v) for v in r.best_position])
+    atomic_write_text(path, buffer.getvalue())

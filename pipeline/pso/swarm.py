@@ -8,6 +8,7 @@ import numpy as np
 
 from .checkpoint import CheckpointMismatchError, load_checkpoint, save_checkpoint
 from .config import STUDY_DECIMALS, PSOConfig, fingerprint, identity_differences, run_identity
+from .evaluate import PenalizedCosts
 from .problem import Problem
 from .progress import ProgressUpdate, resolve_progress
 from .result import EpochRecord, PSOResult
@@ -21,10 +22,6 @@ STANDARD_V0_FRACTION = 0.1
 """Standard variant: V0 = 0.1 * (upper - lower) * U(-1, 1): small against the box, whatever the sign."""
 
 
-def _format_params(names, x):
-    return ", ".join(f"{name}={value!r}" for name, value in zip(names, x.tolist(), strict=True))
-
-
 class _Swarm:
     """Mutable swarm state and the operations on it. The generator is the only source of randomness."""
 
@@ -33,7 +30,7 @@ class _Swarm:
         self.config = config
         self.evaluate = evaluate
         self._width = problem.upper - problem.lower
-        self._penalty_warned = False
+        self._costs = PenalizedCosts(evaluate, config.penalty, problem.names)
 
     # -- initialization -------------------------------------------------------------------------------
 
@@ -108,40 +105,7 @@ class _Swarm:
 
     def _evaluate(self, x):
         """Costs of the positions ``x``, with non-finite costs replaced by the penalty (and logged)."""
-        n = self.config.n_particles
-        # The callback gets a read-only copy: it cannot alter the swarm, even by mistake.
-        view = x.copy()
-        view.flags.writeable = False
-        returned = self.evaluate(view)
-        try:
-            raw = np.array(returned, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise TypeError(f"evaluate must return {n} numbers, got {returned!r}") from exc
-        if raw.shape != (n,):
-            raise ValueError(f"evaluate returned shape {raw.shape}; expected ({n},), one cost per particle")
-        penalized = ~np.isfinite(raw)
-        penalty = self.config.penalty
-        for i in np.flatnonzero(penalized):
-            logger.warning(
-                "epoch %d, particle %d: cost %r is not finite, penalized with %r; parameters: %s",
-                self.epoch,
-                i,
-                float(raw[i]),
-                penalty,
-                _format_params(self.problem.names, x[i]),
-            )
-        if penalized.all():
-            logger.error("epoch %d: every particle was penalized; the cost function is failing", self.epoch)
-        valid = raw[~penalized]
-        if not self._penalty_warned and valid.size and valid.max() >= penalty:
-            self._penalty_warned = True
-            logger.warning(
-                "a finite cost %r reaches the penalty %r: failed particles can look as good as working "
-                "ones; raise PSOConfig.penalty",
-                float(valid.max()),
-                penalty,
-            )
-        return np.where(penalized, penalty, raw), penalized
+        return self._costs(x, self.epoch)
 
     def _record(self, penalized):
         best = int(np.argmin(self.pbest_costs))
