@@ -1,4 +1,4 @@
-"""``python -m pipeline optimize``: the study's two-stage PSO of the balance SNS.
+"""``python -m pipeline optimize``: the study's two-stage PSO of the balance SNS, or CMA-ES on its search.
 
 Examples
 --------
@@ -8,6 +8,7 @@ Examples
     python -m pipeline optimize --profile paper --workers 2 --out build/opt/paper
     python -m pipeline optimize --profile paper --resume --out build/opt/paper     # after an interruption
     python -m pipeline optimize --profile paper --cluster local --workers 2 --out build/opt/paper
+    python -m pipeline optimize --profile paper --optimizer cmaes --out build/opt/paper-cmaes
     python -m pipeline optimize --profile paper --cluster tcp://10.0.0.5:8786 --out build/opt/paper
 
 --cluster evaluates the swarms on Dask (docs/cluster.md): `local` starts a LocalCluster on the loopback
@@ -28,7 +29,7 @@ from pathlib import Path
 
 from fmu.freshness import DEFAULT_PLANT_FMU, require_current_fmu
 
-from .profile import load_profile
+from .profile import OPTIMIZERS, load_profile
 from .run import STAGES, run_optimization
 
 
@@ -43,6 +44,11 @@ def register(subparsers) -> None:
     p.add_argument("--stage", choices=("tonic", "synapses", "both"), default="both")
     p.add_argument("--seed", type=int, help="PSO random seed (overrides the profile)")
     p.add_argument("--cost", choices=("study", "coactivation"), help="cost variant (overrides the profile)")
+    p.add_argument(
+        "--optimizer",
+        choices=OPTIMIZERS,
+        help="pso (the study's, the default) or cmaes (CMA-ES on the same search); overrides the profile",
+    )
     p.add_argument(
         "--workers", type=int, help="worker processes, local or of --cluster local (default: all cores)"
     )
@@ -60,7 +66,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    profile = load_profile(args.profile, seed=args.seed, cost=args.cost)
+    profile = load_profile(args.profile, seed=args.seed, cost=args.cost, optimizer=args.optimizer)
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
     if args.cluster is not None:

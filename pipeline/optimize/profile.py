@@ -1,12 +1,15 @@
 """Optimization profiles (TOML): which experiment, which cost, which evaluation backend, the PSO settings.
 
     [optimize]  experiment (built-in name or .toml path), reading (of the open choices; default: the
-                experiment's), cost ("study" | "coactivation"),
+                experiment's), cost ("study" | "coactivation"), optimizer ("pso", the study's, or "cmaes"),
                 backend ("compiled" | "fmu"), and optionally communication_step_ms and sns_step_ms, which
                 replace the experiment's steps during the search (larger, verified steps: docs/performance.md)
     [pso]       variant ("study" | "standard"), particles, epochs, w, c1, c2, band (the synapse stage's
                 +/- fraction), tonic_range ([lo, hi]: the tonic stage's log-scale range, in multiples of the
                 seeds), seed
+    [cmaes]     the CMA-ES settings when optimizer = "cmaes" (pipeline.cmaes): population (default pycma's
+                4 + 3 ln n), sigma (initial step, a fraction of the bound widths), evaluations (per stage;
+                default the PSO's particles x (epochs + 1)); bounds, seed and seeding are the PSO's
     [analysis]  Peterka's protocol of the pipeline's frequency analysis (pipeline.cosim.protocol.Protocol,
                 which checks the ranges): states (242 or 80, the PRTS length), amplitudes_deg (list, peak to
                 peak), cycles (including the discarded first), human_amplitudes_deg (list: the 80-state
@@ -24,6 +27,7 @@ import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
+from pipeline.cmaes import CMAESConfig, budget_epochs
 from pipeline.cosim.experiment import (
     Experiment,
     ExperimentError,
@@ -44,6 +48,8 @@ BACKENDS = ("compiled", "fmu")
 #: e_coactivation is about a tenth of e_angles, so 5 makes avoiding co-activation worth as much as tracking
 COACTIVATION_WEIGHT = 5.0
 COSTS = ("study", "coactivation")
+#: "pso": the study's particle swarm (the default); "cmaes": CMA-ES on the same search (pipeline.cmaes)
+OPTIMIZERS = ("pso", "cmaes")
 #: the tonic stage's default log-scale range in multiples of the Hilts seeds: it contains the study's PSO
 #: values (0.105x, 0.336x and 0.1x of the seeds, Table 1) with room on both sides
 DEFAULT_TONIC_RANGE = (0.05, 2.0)
@@ -51,6 +57,15 @@ DEFAULT_TONIC_RANGE = (0.05, 2.0)
 
 class ProfileError(ValueError):
     """A malformed optimization profile."""
+
+
+@dataclass(frozen=True)
+class CMAESSettings:
+    """A profile's [cmaes] section (pipeline.cmaes.CMAESConfig without what comes from the PSO's)."""
+
+    population: int | None = None
+    sigma: float = 0.25
+    evaluations: int | None = None
 
 
 @dataclass(frozen=True)
@@ -69,6 +84,23 @@ class Profile:
     protocol: Protocol
     tonic_range: tuple[float, float] = DEFAULT_TONIC_RANGE
     replication: dict = dataclasses.field(default_factory=lambda: dict(REPLICATION_DEFAULTS))
+    optimizer: str = "pso"
+    cmaes: CMAESSettings = dataclasses.field(default_factory=lambda: CMAESSettings())
+
+    def stage_config(self, n_dims: int) -> PSOConfig | CMAESConfig:
+        """The settings of the profile's optimizer for a stage of n_dims parameters: the PSO's, or CMA-ES
+        with the PSO's seed and, unless the profile says otherwise, its evaluation budget."""
+        if self.optimizer == "pso":
+            return self.pso
+        population = self.cmaes.population or CMAESConfig().population_for(n_dims)
+        evaluations = self.cmaes.evaluations or self.pso.n_particles * (self.pso.n_epochs + 1)
+        return CMAESConfig(
+            population=self.cmaes.population,
+            n_epochs=budget_epochs(evaluations, population),
+            sigma=self.cmaes.sigma,
+            rng_seed=self.pso.rng_seed,
+            penalty=self.pso.penalty,
+        )
 
     def to_dict(self) -> dict:
         return {
@@ -82,6 +114,8 @@ class Profile:
             "band": self.band,
             "tonic_range": list(self.tonic_range),
             "replication": dict(self.replication),
+            "optimizer": self.optimizer,
+            "cmaes": dataclasses.asdict(self.cmaes),
             "source": self.source,
         }
 
@@ -91,6 +125,7 @@ _KEYS = {
         "experiment": str,
         "reading": str,
         "cost": str,
+        "optimizer": str,
         "backend": str,
         "communication_step_ms": float,
         "sns_step_ms": float,
@@ -106,6 +141,7 @@ _KEYS = {
         "tonic_range": list,
         "seed": int,
     },
+    "cmaes": {"population": int, "sigma": float, "evaluations": int},
     "analysis": {
         "states": int,
         "amplitudes_deg": list,
@@ -151,16 +187,23 @@ _REPLICATION_RULES = {
 
 
 def load_profile(
-    name_or_path: str | Path, seed: int | None = None, cost: str | None = None, reading: str | None = None
+    name_or_path: str | Path,
+    seed: int | None = None,
+    cost: str | None = None,
+    reading: str | None = None,
+    optimizer: str | None = None,
 ) -> Profile:
-    """A built-in profile by name or a profile file; `seed`, `cost` and `reading` (of the study's open
-    choices, pipeline.cosim.readings) override the file's values."""
+    """A built-in profile by name or a profile file; `seed`, `cost`, `reading` (of the study's open
+    choices, pipeline.cosim.readings) and `optimizer` override the file's values."""
     path, data = read_toml(name_or_path, PROFILE_DIR, "profile", ProfileError)
     sections = read_sections(str(path), data, _KEYS, ProfileError)
     values = {f"{section}.{k}": v for section, table in sections.items() for k, v in table.items()}
     cost = cost if cost is not None else values.get("optimize.cost", "study")
     if cost not in COSTS:
         raise ProfileError(f"{path}: optimize.cost = {cost!r}; expected one of {list(COSTS)}")
+    optimizer = optimizer if optimizer is not None else values.get("optimize.optimizer", "pso")
+    if optimizer not in OPTIMIZERS:
+        raise ProfileError(f"{path}: optimize.optimizer = {optimizer!r}; expected one of {list(OPTIMIZERS)}")
     backend = values.get("optimize.backend", "compiled")
     if backend not in BACKENDS:
         raise ProfileError(f"{path}: optimize.backend = {backend!r}; expected one of {list(BACKENDS)}")
@@ -220,6 +263,15 @@ def load_profile(
             f"{path}: pso.tonic_range = {tonic_range!r}; expected [lower, upper] factors of the seeds with "
             "0 < lower < 1 < upper < 1000"
         )
+    cmaes = CMAESSettings(
+        values.get("cmaes.population"), values.get("cmaes.sigma", 0.25), values.get("cmaes.evaluations")
+    )
+    try:
+        CMAESConfig(population=cmaes.population, sigma=cmaes.sigma)
+        if cmaes.evaluations is not None:
+            budget_epochs(cmaes.evaluations, cmaes.population or 2)
+    except ValueError as exc:
+        raise ProfileError(f"{path}: [cmaes]: {exc}") from exc
     replication = dict(REPLICATION_DEFAULTS)
     for key, (ok, expected) in _REPLICATION_RULES.items():
         value = values.get(f"replication.{key}", replication[key])
@@ -244,4 +296,6 @@ def load_profile(
         protocol,
         tuple(float(v) for v in tonic_range),
         replication,
+        optimizer,
+        cmaes,
     )

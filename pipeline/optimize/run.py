@@ -17,15 +17,19 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline import cmaes, pso
 from pipeline.cosim.master import ClosedLoop
 from pipeline.cosim.runfiles import write_json
 from pipeline.files import atomic_write_text
 from pipeline.provenance import record
-from pipeline.pso import PSOResult, minimize, subproblem
+from pipeline.pso import subproblem
 from pipeline.sns.balance import GAIN_NEURONS, STUDY_HILTS, STUDY_PSO, STUDY_SYNAPSE_NUMBERS, SYNAPSE_GROUPS
 
 from .evaluate import SwarmEvaluator
 from .profile import Profile
+
+#: each optimizer's minimize and result class (the same contract: pipeline.pso.minimize)
+OPTIMIZERS = {"pso": (pso.minimize, pso.PSOResult), "cmaes": (cmaes.minimize, cmaes.CMAESResult)}
 
 STAGES = {
     "tonic": tuple(f"{n}.I_tonic" for n in GAIN_NEURONS),
@@ -93,10 +97,11 @@ def run_optimization(
                 log_range=log_range,
                 context=context | {"stage": stage, "log_range": list(log_range) if log_range else None},
             )
+            minimize, _ = OPTIMIZERS[profile.optimizer]
             result = minimize(
                 sub.wrap(evaluator),
                 sub.problem,
-                profile.pso,
+                profile.stage_config(sub.problem.n_dims),
                 checkpoint=files["checkpoint"],
                 resume=resume and files["checkpoint"].is_file(),
                 progress=progress,
@@ -107,6 +112,7 @@ def run_optimization(
             result.write_history_csv(files["history"])
             stage_records[stage] = {
                 "stage": stage,
+                "optimizer": profile.optimizer,
                 "free": list(STAGES[stage]),
                 "coordinates": "log" if sub.log_scale else "linear",
                 "start_cost": start_score.get("cost"),
@@ -117,7 +123,7 @@ def run_optimization(
                 "epochs": result.epochs_completed,
                 "evaluations": result.n_evaluations,
                 "penalized": result.n_penalized,
-                "pso": result.to_dict(),
+                profile.optimizer: result.to_dict(),
                 # this invocation's time; a resumed stage reports only the part run after resuming
                 "wall_time_s": time.perf_counter() - stage_started,
             }
@@ -128,7 +134,7 @@ def run_optimization(
         "profile": profile.to_dict(),
         "design": design,
         "seed": profile.pso.rng_seed,
-        "stages": {s: {k: v for k, v in r.items() if k != "pso"} for s, r in stage_records.items()},
+        "stages": {s: {k: v for k, v in r.items() if k not in OPTIMIZERS} for s, r in stage_records.items()},
         "seed_parameters": dict(zip(names, map(float, seed), strict=True)),
         "seed_cost": seed_score.get("cost"),
         "seed_terms": seed_score,
@@ -237,6 +243,9 @@ def write_tables(out: Path, seed: dict[str, float], best: dict[str, float]) -> N
         atomic_write_text(out / f"{stem}.md", _markdown(rows))
 
 
-def load_stage(path: Path) -> PSOResult:
-    """A stage's PSO result from its stage_<name>.json."""
-    return PSOResult.from_dict(json.loads(Path(path).read_text())["pso"])
+def load_stage(path: Path):
+    """A stage's optimizer result (pipeline.pso.PSOResult or pipeline.cmaes.CMAESResult) from its
+    stage_<name>.json."""
+    record_ = json.loads(Path(path).read_text())
+    optimizer = record_.get("optimizer", "pso")
+    return OPTIMIZERS[optimizer][1].from_dict(record_[optimizer])

@@ -13,9 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pipeline.cmaes import load_checkpoint as cmaes_checkpoint
 from pipeline.optimize.profile import ProfileError, load_profile
-from pipeline.optimize.run import STAGES, run_optimization
-from pipeline.pso import load_checkpoint
+from pipeline.optimize.run import STAGES, load_stage, run_optimization
+from pipeline.pso import load_checkpoint as pso_checkpoint
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -66,9 +67,12 @@ def test_same_seed_same_history_with_one_and_two_workers(plant_fmu, tiny_profile
     assert (tmp_path / "one" / "history.csv").read_text() == (tmp_path / "two" / "history.csv").read_text()
 
 
-def test_killed_run_resumes_to_the_uninterrupted_result(plant_fmu, tiny_profile, tmp_path):
+@pytest.mark.parametrize("optimizer", ["pso", "cmaes"])
+def test_killed_run_resumes_to_the_uninterrupted_result(plant_fmu, tiny_profile, tmp_path, optimizer):
     profile_text = tiny_profile.read_text().replace("epochs = 2", "epochs = 6")
-    tiny_profile.write_text(profile_text)
+    profile_text = profile_text.replace("[pso]", f'optimizer = "{optimizer}"\n[pso]')
+    tiny_profile.write_text(profile_text + "[cmaes]\nevaluations = 70\n")  # CMA-ES: 10 generations of 7
+    load_checkpoint = {"pso": pso_checkpoint, "cmaes": cmaes_checkpoint}[optimizer]
     reference = run_optimization(
         load_profile(tiny_profile), plant_fmu, tmp_path / "ref", stages=("tonic",), workers=1, progress=None
     )
@@ -110,6 +114,36 @@ def test_killed_run_resumes_to_the_uninterrupted_result(plant_fmu, tiny_profile,
     assert (out / "history.csv").read_text() == (tmp_path / "ref" / "history.csv").read_text()
 
 
+def test_cmaes_runs_both_stages_on_the_same_search_and_budget(plant_fmu, tiny_profile, tmp_path):
+    profile = load_profile(tiny_profile, optimizer="cmaes")
+    pso_result = run_optimization(
+        load_profile(tiny_profile), plant_fmu, tmp_path / "pso", workers=1, progress=None
+    )
+    result = run_optimization(profile, plant_fmu, tmp_path / "cmaes", workers=2, progress=None)
+    budget = 4 * (2 + 1)  # the PSO's particles x (epochs + 1)
+    for stage, n_free in (("tonic", 3), ("synapses", 14)):
+        record = result["stages"][stage]
+        assert record["optimizer"] == "cmaes"
+        population = 7 if n_free == 3 else 11
+        assert record["evaluations"] == population * (budget // population)
+        assert record["evaluations"] <= pso_result["stages"][stage]["evaluations"] == budget
+        assert record["best_cost"] <= record["start_cost"]
+        assert record["best_terms"]["cost"] == pytest.approx(record["best_cost"])
+    assert result["seed_cost"] == pso_result["seed_cost"]  # the same problem and seed
+    low, high = profile.tonic_range
+    for name, value in result["best_parameters"].items():
+        seed = result["seed_parameters"][name]
+        if name in STAGES["tonic"]:
+            assert low * seed * (1 - 1e-12) <= value <= high * seed * (1 + 1e-12)
+        else:
+            assert abs(value - seed) <= 0.2 * abs(seed) + 1e-12
+    stage = load_stage(tmp_path / "cmaes" / "stage_tonic.json")
+    assert stage.generations[0].unit.shape == (7, 3)
+    width = stage.problem.upper - stage.problem.lower
+    first = stage.problem.lower + width * stage.generations[0].unit[0]
+    np.testing.assert_allclose(first, stage.problem.seed, rtol=0, atol=1e-12)  # the seed is tried first
+
+
 def test_bad_profiles_are_refused(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[pso]\nparticles = 0\n")
@@ -120,6 +154,12 @@ def test_bad_profiles_are_refused(tmp_path):
         load_profile(bad)
     bad.write_text("[pso]\nparticle = 4\n")
     with pytest.raises(ProfileError, match=r"unknown key\(s\) \['particle'\] in \[pso\]"):
+        load_profile(bad)
+    bad.write_text('[optimize]\noptimizer = "ga"\n')
+    with pytest.raises(ProfileError, match=r"optimize.optimizer = 'ga'; expected one of \['pso', 'cmaes'\]"):
+        load_profile(bad)
+    bad.write_text("[cmaes]\nsigma = 2.0\n")
+    with pytest.raises(ProfileError, match=r"\[cmaes\]: CMAESConfig.sigma must be a fraction"):
         load_profile(bad)
     with pytest.raises(ProfileError, match="unknown profile 'papr'"):
         load_profile("papr")
