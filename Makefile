@@ -17,7 +17,7 @@ CONTROLLERS := $(BUILD)/fmu/SNSController.fmu $(BUILD)/fmu/fmi3/SNSController.fm
 CONTROLLER_SOURCES := $(shell find pipeline/sns pipeline/cosim -name '*.py' -o -name '*.toml')
 
 .DEFAULT_GOAL := help
-.PHONY: help setup fmu check-fmu reference test lint clean pipeline bench analysis pso report replicate screen search ssp
+.PHONY: help setup fmu check-fmu reference test lint clean pipeline bench analysis pso report replicate compare screen search ssp
 
 help: ## list the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  %-12s %s\n", $$1, $$2}'
@@ -99,6 +99,11 @@ $(RUN)/analysis_study/comparison.json: $(DRIVEN) $(PROFILE_FILE) $(RUN)/check/ac
 $(RUN)/replication/scorecard.json: $(RUN)/opt/result.json
 	$(PY) -m pipeline replicate --profile $(PROFILE) --fmu $(PLANT) --opt $(RUN)/opt --more-seeds $(RUN)/seeds --out $(@D)
 
+# PSO against CMA-ES over the profile's [comparison] seeds and budgets; the PSO runs of the replication's seeds
+# at the full budget are the same runs and are reused
+$(RUN)/optimizers/comparison.json: $(RUN)/replication/scorecard.json
+	$(PY) -m pipeline compare-optimizers --profile $(PROFILE) --fmu $(PLANT) --reuse $(RUN)/opt $(RUN)/seeds --out $(@D)
+
 $(RUN)/screening/sensitivity.json: $(PLANT) $(PROFILE_FILE) $(RUN)/check/accuracy.json
 	$(PY) -m pipeline screen --profile $(PROFILE) --fmu $(PLANT) --out $(@D)
 
@@ -108,11 +113,13 @@ $(RUN)/network.svg: $(STAMP)
 $(BUILD)/pipeline/report/index.html: $(RUN)/runs/passive/summary.json $(RUN)/runs/fsa/summary.json \
 		$(RUN)/analysis_pre/comparison.json $(RUN)/runs/pso/summary.json $(RUN)/runs/pso_coactivation/summary.json \
 		$(RUN)/analysis_post/comparison.json $(RUN)/analysis_study/comparison.json $(RUN)/network.svg \
-		$(RUN)/replication/scorecard.json \
+		$(RUN)/replication/scorecard.json $(RUN)/optimizers/comparison.json \
 		$(RUN)/screening/sensitivity.json
 	$(PY) -m analysis report --run-dir $(RUN) --out $(@D) --results $(BUILD)/pipeline/results.json
 
 replicate: $(RUN)/replication/scorecard.json ## the replication scorecard of PROFILE (the study's claims, our PSO over its seeds)
+
+compare: $(RUN)/optimizers/comparison.json ## PSO against CMA-ES on equal budgets over seeds (PROFILE's [comparison])
 
 screen: $(RUN)/screening/sensitivity.json ## the scorecard's sensitivity to the open choices (Morris, Sobol')
 

@@ -9,6 +9,7 @@ figures, which are drawn from the recorded data):
                                                Peterka's protocol               (python -m analysis frequency)
     network.svg                                the wiring diagram                (python -m pipeline network)
     replication/, screening/                   scorecard.json, sensitivity.json  (replicate, screen)
+    optimizers/                                comparison.json, figures          (compare-optimizers)
     check/accuracy.json                        the FMU's accuracy                (python -m fmu accuracy)
 
 Figures are embedded (PNG as data URIs, the diagram as inline SVG), so the page opens without a server.
@@ -35,7 +36,7 @@ import numpy as np  # noqa: E402
 from pipeline.cosim.runfiles import write_json  # noqa: E402
 from pipeline.files import atomic_write_text  # noqa: E402
 
-from . import report_replication  # noqa: E402
+from . import report_optimizers, report_replication  # noqa: E402
 from .report_frequency import FrequencyReport, frequency_report  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
@@ -371,6 +372,8 @@ that statically holds the body, T_max its value at 8°; docs/cosim.md). The co-a
 {_table(["cost", "stage", "best cost", "RMS tracking error (deg)", "co-activation index"], stage_rows)}
 <img alt="convergence" src="{_png(_convergence_figure(histories))}">
 
+{report_optimizers.section(run_dir)}
+
 <h2>Frequency response: Peterka's protocol, human data, the SNS as a subject</h2>
 <p class="note">PRTS platform tilts through the driven-platform FMU (Peterka's band-averaged FRF with
 coherence and 95 % limits), the human reference band (mean ± 2 SD of 49 normal subjects), Pasma et al.
@@ -424,6 +427,7 @@ fitted to the SNS (docs/analysis.md, docs/peterka.md).</p>
             for label, r in optimizations.items()
         },
         "replication": report_replication.results(run_dir),
+        "optimizers": report_optimizers.results(run_dir),
         "frequency_response": frequency.results,
         "wall_times_s": step_times | {"report (s)": time.perf_counter() - started},
         "provenance": {

@@ -10,6 +10,8 @@
     [cmaes]     the CMA-ES settings when optimizer = "cmaes" (pipeline.cmaes): population (default pycma's
                 4 + 3 ln n), sigma (initial step, a fraction of the bound widths), evaluations (per stage;
                 default the PSO's particles x (epochs + 1)); bounds, seed and seeding are the PSO's
+    [comparison]  PSO against CMA-ES (python -m pipeline compare-optimizers): seeds (per optimizer and
+                budget), budgets (fractions of the [pso] epochs, e.g. [1.0, 0.25])
     [analysis]  Peterka's protocol of the pipeline's frequency analysis (pipeline.cosim.protocol.Protocol,
                 which checks the ranges): states (242 or 80, the PRTS length), amplitudes_deg (list, peak to
                 peak), cycles (including the discarded first), human_amplitudes_deg (list: the 80-state
@@ -86,6 +88,7 @@ class Profile:
     replication: dict = dataclasses.field(default_factory=lambda: dict(REPLICATION_DEFAULTS))
     optimizer: str = "pso"
     cmaes: CMAESSettings = dataclasses.field(default_factory=lambda: CMAESSettings())
+    comparison: dict = dataclasses.field(default_factory=lambda: dict(COMPARISON_DEFAULTS))
 
     def stage_config(self, n_dims: int) -> PSOConfig | CMAESConfig:
         """The settings of the profile's optimizer for a stage of n_dims parameters: the PSO's, or CMA-ES
@@ -116,6 +119,7 @@ class Profile:
             "replication": dict(self.replication),
             "optimizer": self.optimizer,
             "cmaes": dataclasses.asdict(self.cmaes),
+            "comparison": dict(self.comparison),
             "source": self.source,
         }
 
@@ -142,6 +146,7 @@ _KEYS = {
         "seed": int,
     },
     "cmaes": {"population": int, "sigma": float, "evaluations": int},
+    "comparison": {"seeds": int, "budgets": list},
     "analysis": {
         "states": int,
         "amplitudes_deg": list,
@@ -161,6 +166,9 @@ _KEYS = {
         "landscape_combinations": int,
     },
 }
+#: the optimizer comparison's sizes when a profile does not give them: the issue's >= 5 seeds, the profile's
+#: budget and a quarter of it
+COMPARISON_DEFAULTS = {"seeds": 5, "budgets": [1.0, 0.25]}
 #: the replication's sizes when a profile does not give them (the paper profile's)
 REPLICATION_DEFAULTS = {
     "seeds": 5,
@@ -272,6 +280,17 @@ def load_profile(
             budget_epochs(cmaes.evaluations, cmaes.population or 2)
     except ValueError as exc:
         raise ProfileError(f"{path}: [cmaes]: {exc}") from exc
+    comparison = {k: values.get(f"comparison.{k}", v) for k, v in COMPARISON_DEFAULTS.items()}
+    if not 1 <= comparison["seeds"] <= 50:
+        raise ProfileError(f"{path}: comparison.seeds = {comparison['seeds']!r}; expected 1 <= seeds <= 50")
+    budgets = comparison["budgets"]
+    if not budgets or not all(
+        isinstance(b, int | float) and not isinstance(b, bool) and 0 < b <= 1 for b in budgets
+    ):
+        raise ProfileError(
+            f"{path}: comparison.budgets = {budgets!r}; expected a list of fractions in (0, 1] of the epochs"
+        )
+    comparison["budgets"] = [float(b) for b in budgets]
     replication = dict(REPLICATION_DEFAULTS)
     for key, (ok, expected) in _REPLICATION_RULES.items():
         value = values.get(f"replication.{key}", replication[key])
@@ -298,4 +317,5 @@ def load_profile(
         replication,
         optimizer,
         cmaes,
+        comparison,
     )

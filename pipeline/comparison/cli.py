@@ -1,0 +1,61 @@
+"""``python -m pipeline compare-optimizers``: PSO against CMA-ES on equal budgets, over seeds.
+
+Examples
+--------
+::
+
+    python -m pipeline compare-optimizers --profile quick --out build/compare/quick
+    python -m pipeline compare-optimizers --profile paper --reuse build/pipeline/paper/opt \\
+        build/pipeline/paper/seeds --out build/pipeline/paper/optimizers
+
+Runs the profile's two-stage optimization with each optimizer, for the [comparison] seeds and budgets
+(fractions of the [pso] epochs; CMA-ES gets the PSO's evaluations), into OUT/runs/<budget>/<optimizer>/
+seed_<k>, resuming what an earlier call left; --reuse names finished optimize folders (or folders of them)
+to take instead where they are the same run. Writes OUT/comparison.json (every run's measures and the
+summary over seeds), OUT/comparison.md (the table), OUT/convergence.png, OUT/costs.png and
+OUT/parameters.png. See docs/optimize.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from fmu.freshness import DEFAULT_PLANT_FMU, require_current_fmu
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "compare-optimizers",
+        help="PSO against CMA-ES on equal evaluation budgets, over seeds",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--profile", default="paper", help="paper, quick, or a profile .toml file")
+    p.add_argument("--seeds", type=int, help="seeds per optimizer and budget (default: the profile's)")
+    p.add_argument(
+        "--budgets", type=float, nargs="+", help="fractions of the profile's epochs (default: the profile's)"
+    )
+    p.add_argument("--reuse", type=Path, nargs="*", default=[], help="finished optimize folders to reuse")
+    p.add_argument("--workers", type=int, help="worker processes (default: all cores)")
+    p.add_argument(
+        "--fmu", type=Path, default=DEFAULT_PLANT_FMU, help=f"plant FMU (default {DEFAULT_PLANT_FMU})"
+    )
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from .run import compare
+
+    if args.seeds is not None and args.seeds < 1:
+        raise ValueError(f"--seeds must be >= 1, got {args.seeds}")
+    if args.budgets is not None and not all(0 < b <= 1 for b in args.budgets):
+        raise ValueError(f"--budgets must be fractions in (0, 1], got {args.budgets}")
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    require_current_fmu(args.fmu)
+    record = compare(args.profile, args.fmu, args.out, args.workers, args.reuse, args.seeds, args.budgets)
+    print(json.dumps({"verdict": record["verdict"]}))
+    return 0
