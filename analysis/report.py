@@ -36,7 +36,7 @@ import numpy as np  # noqa: E402
 from pipeline.cosim.runfiles import write_json  # noqa: E402
 from pipeline.files import atomic_write_text  # noqa: E402
 
-from . import report_optimizers, report_replication  # noqa: E402
+from . import report_animation, report_optimizers, report_replication  # noqa: E402
 from .report_frequency import FrequencyReport, frequency_report  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
@@ -336,6 +336,8 @@ that statically holds the body, T_max its value at 8°; docs/cosim.md). The co-a
 2·Σmin(T_cw, T_ccw)/Σ(T_cw + T_ccw): 0 for reciprocal muscles, 1 for equal pulls.</p>
 
 {report_replication.section(run_dir)}
+
+{report_animation.section(run_dir, Path(summaries["fsa"]["provenance"]["inputs"]["fmu"]["path"]))}
 
 <h2>Fig. 3 — platform and body orientation</h2>
 <img alt="orientation" src="{_png(_orientation_figure(trajectories))}">
