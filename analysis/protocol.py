@@ -105,19 +105,41 @@ def _quiet_stance(body_angle_deg: np.ndarray, time_s: np.ndarray, settle_s: floa
     }
 
 
-def run_protocol(driven_fmu, experiment: Experiment, free_parameters, protocol: Protocol) -> ProtocolResult:
-    """Run every condition of ``protocol`` with ``experiment``'s design, steps and controller."""
+def _groups(protocol: Protocol) -> list[tuple[list[Condition], int]]:
+    """The protocol's lockstep batches: the conditions of one PRTS length, and their number of cycles."""
+    conditions = protocol.conditions()
+    groups = []
+    for states in dict.fromkeys(c.states for c in conditions):
+        group = [c for c in conditions if c.states == states]
+        groups.append((group, max(c.cycles for c in group)))
+    return groups
+
+
+def protocol_duration_s(experiment: Experiment, protocol: Protocol) -> float:
+    """Simulated seconds of the protocol's batches, one after the other (what progress counts)."""
+    return sum(
+        shortened(experiment, cycles * stimulus_of(group[0]).period_s).duration_s
+        for group, cycles in _groups(protocol)
+    )
+
+
+def run_protocol(
+    driven_fmu, experiment: Experiment, free_parameters, protocol: Protocol, progress=None
+) -> ProtocolResult:
+    """Run every condition of ``protocol`` with ``experiment``'s design, steps and controller; ``progress``,
+    if given, is called with the simulated seconds done (of protocol_duration_s)."""
     started = time.perf_counter()
     conditions = protocol.conditions()
     results: dict[Condition, ConditionResult] = {}
     quiet = None
     simulation_s = simulated_s = 0.0
-    for states in dict.fromkeys(c.states for c in conditions):
-        group = [c for c in conditions if c.states == states]
-        cycles = max(c.cycles for c in group)
+    done_s = 0.0
+    for group, cycles in _groups(protocol):
+        report = None if progress is None else (lambda t, offset=done_s: progress(offset + t))
         group_results, group_quiet, timing = _run_group(
-            driven_fmu, experiment, free_parameters, group, cycles, quiet is None
+            driven_fmu, experiment, free_parameters, group, cycles, quiet is None, report
         )
+        done_s += shortened(experiment, cycles * stimulus_of(group[0]).period_s).duration_s
         results.update(group_results)
         quiet = quiet or group_quiet
         simulation_s, simulated_s = simulation_s + timing[0], simulated_s + timing[1]
@@ -125,7 +147,7 @@ def run_protocol(driven_fmu, experiment: Experiment, free_parameters, protocol: 
     return ProtocolResult([results[c] for c in conditions], quiet, elapsed, simulation_s, simulated_s)
 
 
-def _run_group(driven_fmu, experiment, free_parameters, group, cycles, with_quiet_stance):
+def _run_group(driven_fmu, experiment, free_parameters, group, cycles, with_quiet_stance, progress=None):
     """One lockstep batch: the group's conditions (same PRTS length) and optionally a still platform.
 
     Returns ({condition: result}, the quiet-stance record or None, (simulation wall s, simulated s)).
@@ -141,7 +163,7 @@ def _run_group(driven_fmu, experiment, free_parameters, group, cycles, with_quie
             platform[i] = held_platform(st.position, st.velocity, loop.n_steps, h_s)
         free = np.tile(np.asarray(free_parameters, dtype=float), (n_runs, 1))
         started = time.perf_counter()
-        trajectories = loop.run(free, platform=platform)
+        trajectories = loop.run(free, platform=platform, progress=progress)
         timing = (time.perf_counter() - started, n_runs * x.duration_s)
         out = {}
         t = trajectories.time_s[:-1]  # whole cycles

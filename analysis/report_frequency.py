@@ -39,7 +39,9 @@ from pipeline.cosim.params import load_params
 from pipeline.cosim.protocol import HUMAN_PRTS_STATES, Protocol
 from pipeline.cosim.runfiles import write_json
 from pipeline.files import atomic_write_text
+from pipeline.progress import Progress
 from pipeline.provenance import record
+from pipeline.rundir import OutputFolder, check_output_path
 from pipeline.sns.balance import STUDY_HILTS, STUDY_PSO
 
 from .bode import Envelope, bode_figure, save_figure
@@ -54,7 +56,7 @@ from .peterka import (
     closed_loop_frequency_response,
     scaled_peterka_model,
 )
-from .protocol import ConditionResult, run_protocol, stimulus_of
+from .protocol import ConditionResult, protocol_duration_s, run_protocol, stimulus_of
 
 #: the study's own parameter values by column (Tables 1-2)
 STUDY_VALUES = {"hilts": STUDY_HILTS, "pso": STUDY_PSO}
@@ -103,10 +105,7 @@ def upright_stability(loop: ClosedLoop, free) -> dict:
     except NoOperatingPoint as exc:
         return {"exists": False, "reason": str(exc), "closed_loop_stable": None, "max_real_pole_per_s": None}
     poles = lin.poles()
-    try:
-        margins = loop_margins(lin.loop_transfer)
-    except Exception as exc:  # python-control cannot always find crossovers of an unstable loop
-        margins = {"error": str(exc)}
+    margins = loop_margins(lin.loop_transfer)
     return {
         "exists": True,
         "operating_point": lin.operating_point,
@@ -145,13 +144,16 @@ def run_frequency(
     cycles: int | None = None,
     study_values: str | None = None,
     reading: str | None = None,
+    force: bool = False,
 ) -> dict:
-    """Peterka's protocol on a design: FRFs, IC fits, human comparison, linearizations; write the files.
+    """Peterka's protocol on a design: FRFs, IC fits, human comparison, linearizations; write the files
+    into the folder `out` (new, empty, or replaced with `force`: pipeline.rundir).
 
     The parameters: a file (``params_path``), the study's own values (``study_values``: "hilts" or "pso",
     Tables 1-2), or the design's defaults; ``reading`` replaces the experiment's reading.
     """
     started = time.perf_counter()
+    check_output_path(out)
     require_current_fmu(fmu_path)
     if profile is not None:
         from pipeline.optimize.profile import load_profile
@@ -164,7 +166,11 @@ def run_frequency(
             experiment = with_reading(experiment, reading)
     changes = {"amplitudes_deg": tuple(amplitudes_deg or ()), "cycles": cycles}
     protocol = protocol.replace(**{k: v for k, v in changes.items() if v})
-    out.mkdir(parents=True, exist_ok=True)
+    with OutputFolder(out, "frequency", force=force) as folder:
+        return _run(fmu_path, experiment, params_path, folder.path, protocol, study_values, started)
+
+
+def _run(fmu_path, experiment, params_path, out: Path, protocol, study_values, started: float) -> dict:
     with ClosedLoop(fmu_path, experiment, 1) as loop:
         if not loop.driven:
             raise ValueError(
@@ -182,7 +188,8 @@ def run_frequency(
         upright = upright_stability(loop, free)
         body = body_parameters(loop.plant_constants)
         constants = dataclasses.asdict(loop.plant_constants)
-    result = run_protocol(fmu_path, experiment, free, protocol)
+    with Progress("frequency protocol", protocol_duration_s(experiment, protocol), "s") as progress:
+        result = run_protocol(fmu_path, experiment, free, protocol, progress=progress.update)
     models = literature_models(body)
     human = load_human_frfs()
     fits, comparisons, errors = {}, {}, {}

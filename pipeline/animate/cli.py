@@ -19,7 +19,7 @@ import argparse
 import json
 from pathlib import Path
 
-from fmu.freshness import DEFAULT_PLANT_FMU
+from fmu.freshness import default_plant_fmu, plant_fmu_help
 
 
 def register(subparsers) -> None:
@@ -41,18 +41,22 @@ def register(subparsers) -> None:
     p.add_argument("--start", type=float, help="first simulated second (default: the run's start)")
     p.add_argument("--end", type=float, help="last simulated second (default: the run's end)")
     p.add_argument("--dpi", type=int, default=100, help="resolution of the frames (default 100)")
-    p.add_argument(
-        "--fmu",
-        type=Path,
-        default=DEFAULT_PLANT_FMU,
-        help=f"plant FMU for the dimensions (default {DEFAULT_PLANT_FMU})",
-    )
+    p.add_argument("--fmu", type=Path, help=plant_fmu_help() + " (for the dimensions)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from .movie import animate
 
-    written = animate(args.run_dir, args.out, args.fmu, args.fps, args.speed, args.start, args.end, args.dpi)
+    written = animate(
+        args.run_dir,
+        args.out,
+        default_plant_fmu(args.fmu),
+        args.fps,
+        args.speed,
+        args.start,
+        args.end,
+        args.dpi,
+    )
     print(json.dumps(written))
     return 0

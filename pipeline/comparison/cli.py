@@ -22,7 +22,8 @@ import argparse
 import json
 from pathlib import Path
 
-from fmu.freshness import DEFAULT_PLANT_FMU, require_current_fmu
+from fmu.freshness import default_plant_fmu, plant_fmu_help, require_current_fmu
+from pipeline.rundir import check_output_path
 
 
 def register(subparsers) -> None:
@@ -39,9 +40,7 @@ def register(subparsers) -> None:
     )
     p.add_argument("--reuse", type=Path, nargs="*", default=[], help="finished optimize folders to reuse")
     p.add_argument("--workers", type=int, help="worker processes (default: all cores)")
-    p.add_argument(
-        "--fmu", type=Path, default=DEFAULT_PLANT_FMU, help=f"plant FMU (default {DEFAULT_PLANT_FMU})"
-    )
+    p.add_argument("--fmu", type=Path, help=plant_fmu_help())
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.set_defaults(func=run)
 
@@ -55,7 +54,9 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--budgets must be fractions in (0, 1], got {args.budgets}")
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
-    require_current_fmu(args.fmu)
-    record = compare(args.profile, args.fmu, args.out, args.workers, args.reuse, args.seeds, args.budgets)
+    check_output_path(args.out)
+    fmu = default_plant_fmu(args.fmu)
+    require_current_fmu(fmu)
+    record = compare(args.profile, fmu, args.out, args.workers, args.reuse, args.seeds, args.budgets)
     print(json.dumps({"verdict": record["verdict"]}))
     return 0

@@ -28,8 +28,11 @@ from scipy.stats import mannwhitneyu  # noqa: E402
 
 from pipeline.cosim.runfiles import write_json  # noqa: E402
 from pipeline.files import atomic_write_text  # noqa: E402
+from pipeline.optimize.cli import RESUMABLE  # noqa: E402
 from pipeline.optimize.profile import OPTIMIZERS, Profile, load_profile  # noqa: E402
+from pipeline.optimize.resources import prepare_run  # noqa: E402
 from pipeline.optimize.run import STAGES, load_stage, run_optimization  # noqa: E402
+from pipeline.rundir import OutputFolder  # noqa: E402
 
 #: "within 1 % of the final best": the first epoch whose best cost is at most (1 + this) x the final best
 WITHIN = 0.01
@@ -114,7 +117,12 @@ def run_all(
         folder = run.folder(out)
         done = _finished(folder)
         if done is None or not _matches(done, run.profile):
-            run_optimization(run.profile, fmu, folder, workers=workers, resume=True, progress=progress)
+            # under the optimize command's folder rules: locked while it runs, resumed where it stopped
+            n_workers = prepare_run(run.profile, workers, len(STAGES))
+            with OutputFolder(folder, "optimize", resume=True, keep_on_failure=RESUMABLE) as held:
+                run_optimization(
+                    run.profile, fmu, held.path, workers=n_workers, resume=True, progress=progress
+                )
         folders[run] = folder
     return folders
 

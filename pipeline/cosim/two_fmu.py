@@ -77,7 +77,8 @@ class TwoFmuClosedLoop(ClosedLoop):
             self.controller_fmu, n_sets, CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, role="controller"
         )
 
-    def run(self, free_parameters=None, plant_overrides=None) -> Trajectories:
+    def run(self, free_parameters=None, plant_overrides=None, progress=None) -> Trajectories:
+        """As ClosedLoop.run; `progress`, if given, is called with the simulated time reached (s)."""
         sim = self.experiment.simulation
         h_s = sim.communication_step_ms / MS_PER_S
         n_steps = round(self.experiment.duration_s / h_s)
@@ -102,6 +103,8 @@ class TwoFmuClosedLoop(ClosedLoop):
             motor = self.controllers.step(k * h_s, h_s, held)
             if (k + 1) % sim.record_every == 0:
                 record_sample(rec, (k + 1) // sim.record_every, y, motor)
+                if progress is not None:
+                    progress((k + 1) * h_s)
         failures = [
             c if c is not None and (p is None or c.time_s < p.time_s) else p
             for p, c in zip(self.plant.failures, self.controllers.failures, strict=True)

@@ -11,7 +11,6 @@ turns into a penalty and logs with the parameters.
 from __future__ import annotations
 
 import logging
-import multiprocessing
 import os
 from pathlib import Path
 
@@ -21,6 +20,7 @@ from pipeline.cosim.compiled import CompiledClosedLoop
 from pipeline.cosim.experiment import Experiment
 from pipeline.cosim.master import ClosedLoop
 from pipeline.sns.model import SpecError
+from pipeline.workers import WorkerPool
 
 log = logging.getLogger("pipeline.optimize")
 _LOOPS: dict[tuple, ClosedLoop] = {}
@@ -49,7 +49,7 @@ def evaluate_chunk(
     valid = []
     for i, x in enumerate(X):
         try:
-            probe.network.parameters(x)
+            probe.check_parameters(x)
             valid.append(i)
         except SpecError as exc:
             scores[i] = {"error": str(exc)}
@@ -93,7 +93,7 @@ class SwarmEvaluator:
             if self.workers < 1:
                 raise ValueError(f"workers must be >= 1, got {self.workers}")
             if self.workers > 1:
-                self._pool = multiprocessing.get_context("spawn").Pool(self.workers)
+                self._pool = WorkerPool(self.workers)  # they ignore Ctrl-C: this process stops them
         self.evaluations = 0
         self.last_scores: list[dict] = []
 
@@ -106,7 +106,7 @@ class SwarmEvaluator:
         else:
             jobs = [(self.fmu_path, self.experiment, b, self.backend) for b in batches]
             results = (
-                self._pool.starmap(evaluate_chunk, jobs) if self._pool else [evaluate_chunk(*j) for j in jobs]
+                self._pool.map(evaluate_chunk, jobs) if self._pool else [evaluate_chunk(*j) for j in jobs]
             )
         costs = np.concatenate([r[0] for r in results])
         self.last_scores = [s for r in results for s in r[1]]
@@ -122,10 +122,11 @@ class SwarmEvaluator:
             return self._cluster.describe()
         return {"kind": "processes" if self._pool else "in-process", "workers": self.workers}
 
-    def close(self) -> None:
+    def close(self, abandon: bool = False) -> None:
+        """Stop the workers: after the work in progress (default), or at once (`abandon`: after an error
+        or an interruption, when nothing they compute is wanted any more)."""
         if self._pool is not None:
-            self._pool.close()
-            self._pool.join()
+            self._pool.close(abandon)
             self._pool = None
         if self._cluster is not None:
             self._cluster.close()
@@ -134,5 +135,5 @@ class SwarmEvaluator:
     def __enter__(self) -> SwarmEvaluator:
         return self
 
-    def __exit__(self, *exc) -> None:
-        self.close()
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close(abandon=exc_type is not None)

@@ -21,14 +21,17 @@ typedef struct {
 
 enum { MAX_OUTPUTS = 64, MAX_INPUTS = 16, MAX_NEURONS = 256 };
 
-/* Returns the number of runs that failed (-1 for inconsistent sizes); failed_at[i] is the step index of
- * run i's failure or -1.
+/* Advances steps k_begin .. k_end - 1 of n_steps (the caller runs a long experiment in chunks, from 0, so
+ * that it can handle signals and report progress between them). Returns the number of runs that failed in
+ * these steps (-1 for inconsistent sizes); failed_at[i] is the step index of run i's failure or -1 (reset
+ * when k_begin is 0).
  * in_vr: n_in value references, the two motor voltages first; exogenous: (P x n_steps x (n_in - 2)) values
  * of the others per step (NULL when n_in == 2). V: (P x n_neurons) voltages, updated in place.
- * motor: (P x 2). y: (P x n_out) outputs at t = 0, updated; the SNS reads the first entries.
+ * motor: (P x 2). y: (P x n_out) outputs at t = k_begin * h, updated; the SNS reads the first entries.
  * record: (P x n_record x row), row = n_out + 2 (+ n_neurons with record_voltages), filled from row 1 on
  * (row 0 is written by the caller). */
-int closed_loop_run(const FmiCalls *fmi, void **components, int P, long n_steps, double h, int record_every,
+int closed_loop_run(const FmiCalls *fmi, void **components, int P, long n_steps, long k_begin, long k_end,
+                    double h, int record_every,
                     int passive, const unsigned *in_vr, int n_in, const double *exogenous, const unsigned *out_vr,
                     int n_out, double *V, const double *params, int n_params, double *motor, double *y,
                     double *record, long n_record, int record_voltages, long *failed_at, casadi_int *iw,
@@ -41,10 +44,11 @@ int closed_loop_run(const FmiCalls *fmi, void **components, int P, long n_steps,
     casadi_real *res[sns_comm_step_SZ_RES];
     double y_old[MAX_OUTPUTS], V_next[MAX_NEURONS], m_next[2], u[MAX_INPUTS];
     if (n_out > MAX_OUTPUTS || n_neurons > MAX_NEURONS || n_in < 2 || n_in > MAX_INPUTS ||
-        (n_exo > 0 && exogenous == NULL))
+        (n_exo > 0 && exogenous == NULL) || k_begin < 0 || k_end > n_steps)
         return -1;
-    for (int i = 0; i < P; i++) failed_at[i] = -1;
-    for (long k = 0; k < n_steps; k++) {
+    if (k_begin == 0)
+        for (int i = 0; i < P; i++) failed_at[i] = -1;
+    for (long k = k_begin; k < k_end; k++) {
         const double t = k * h;
         for (int i = 0; i < P; i++) {
             if (failed_at[i] >= 0) continue;
