@@ -7,7 +7,12 @@ import math
 import re
 import subprocess
 import sys
+import time
 from pathlib import Path
+
+import pytest
+
+from tests.browser import CHROMIUM, Browser
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -64,6 +69,10 @@ def test_quick_pipeline_produces_every_artifact(tmp_path):
             )
         ],
         run / "network.svg",
+        *[
+            run / "optimizers" / f
+            for f in ("comparison.json", "comparison.md", "convergence.png", "costs.png", "parameters.png")
+        ],
     ]:
         assert path.is_file() and path.stat().st_size > 0, path
 
@@ -76,13 +85,16 @@ def test_quick_pipeline_produces_every_artifact(tmp_path):
         "PSO convergence",
         "Peterka",
         "The network",
+        "Optimizers: the study's PSO against CMA-ES",
+        "The body on its platform",
         "Assumptions and departures",
         "Provenance",
     ):
         assert heading in page, heading
-    # Fig. 3, Fig. 4, convergence, the replication's two figures, and per design (FSA, FSA + PSO, the study's
-    # PSO values) the human and the amplitude Bode plots
-    assert page.count("data:image/png;base64,") == 11 and "<svg" in page
+    # Fig. 3, Fig. 4, convergence, the replication's two figures, the optimizer comparison's three, and per
+    # design (FSA, FSA + PSO, the study's PSO values) the human and the amplitude Bode plots
+    assert page.count("data:image/png;base64,") == 14 and "<svg" in page
+    assert page.count('id="body-player"') == 1
     assert "our SNS if it were a subject" in page and "inside the human mean" in page
     assert not re.search(r"""(src|href)=["']https?://""", page)  # self-contained: nothing is fetched
 
@@ -110,6 +122,28 @@ def test_quick_pipeline_produces_every_artifact(tmp_path):
         "pso_direction",
     }
 
+    comparison = json.loads((run / "optimizers" / "comparison.json").read_text())
+    for budget in ("full", "0.25x"):
+        for optimizer in ("pso", "cmaes"):
+            group = comparison["summary"][budget][optimizer]
+            assert group["cost"]["n"] == 5 and group["seeds"] == [1, 2, 3, 4, 5]
+            # CMA-ES never gets more evaluations than the PSO
+            for stage, values in group["stages"].items():
+                pso = comparison["summary"][budget]["pso"]["stages"][stage]["evaluations"]
+                assert values["evaluations"] <= pso
+    assert results["optimizers"]["verdict"] == comparison["verdict"]
+
     # a second make finds everything up to date and does nothing
     again = subprocess.run(command, cwd=REPO, capture_output=True, text=True, timeout=600)
     assert again.returncode == 0 and "python -m" not in again.stdout.replace("report: ", "")
+
+    # the report's player in a real browser: it exists, draws every run and its frames advance
+    if CHROMIUM is None:
+        pytest.skip("chromium is not installed (.ci/run installs it): the report's player was not opened")
+    with Browser() as browser:
+        report = browser.open((build / "pipeline" / "report" / "index.html").as_uri() + "#play")
+        assert report.evaluate("document.querySelectorAll('#body-player canvas.player-scene').length") == 6
+        first = int(report.evaluate("document.getElementById('body-player').dataset.frame"))
+        time.sleep(1.0)
+        assert int(report.evaluate("document.getElementById('body-player').dataset.frame")) > first
+        (tmp_path / "report.png").write_bytes(report.screenshot())

@@ -11,7 +11,7 @@ import pytest
 
 from pipeline.animate.movie import Trajectory, scene_for
 from pipeline.animate.player import player_data, player_html
-from tests.animate.conftest import write_trajectory
+from tests.animate.synthetic import write_trajectory
 from tests.browser import CHROMIUM, Browser
 
 pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed (.ci/run installs it)")
