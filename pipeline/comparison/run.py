@@ -86,7 +86,8 @@ def _finished(folder: Path) -> dict | None:
 def _matches(result: dict, profile: Profile) -> bool:
     """A finished optimize folder is this run: the same profile in every setting (its file path aside)."""
     found = {k: v for k, v in result["profile"].items() if k != "source"}
-    wanted = {k: v for k, v in profile.to_dict().items() if k != "source"}
+    # through JSON, as the folder's result.json was written: tuples become lists
+    wanted = {k: v for k, v in json.loads(json.dumps(profile.to_dict())).items() if k != "source"}
     found.setdefault("optimizer", "pso")  # folders written before the optimizer was recorded
     found.setdefault("cmaes", wanted["cmaes"])
     return found == wanted and set(result["stages"]) == set(STAGES)
@@ -127,19 +128,26 @@ def run_all(
     return folders
 
 
+def evaluations_to_within(best: np.ndarray, per_epoch: int, within: float = WITHIN) -> int:
+    """Evaluations until the best-so-far cost (one value per epoch of `per_epoch` evaluations) first comes
+    within `within` (a fraction) of its final value; costs are non-negative."""
+    best = np.asarray(best, dtype=float)
+    reached = int(np.argmax(best <= best[-1] * (1 + within)))
+    return per_epoch * (reached + 1)
+
+
 def _stage_measures(folder: Path, stage: str) -> dict:
     result = load_stage(folder / f"stage_{stage}.json")
     best = result.history_array("best_cost")
-    per_epoch = result.n_evaluations / len(best)
+    per_epoch = result.n_evaluations // len(best)
     evaluations = per_epoch * (np.arange(len(best)) + 1)
     final = float(best[-1])
-    reached = int(np.argmax(best <= final * (1 + WITHIN))) if final > 0 else len(best) - 1
     problem = result.problem
     position = (result.best_position - problem.lower) / (problem.upper - problem.lower)
     return {
         "best_cost": final,
         "evaluations": int(result.n_evaluations),
-        "evaluations_to_1_percent": int(evaluations[reached]),
+        "evaluations_to_1_percent": evaluations_to_within(best, per_epoch),
         "curve": {"evaluations": evaluations.tolist(), "best_cost": best.tolist()},
         "box_position": dict(zip(problem.names, position.tolist(), strict=True)),
         "stopped_by": sorted(getattr(result, "stop", {}) or {}),
@@ -240,7 +248,7 @@ def figures(summary: dict, out: Path) -> list[Path]:
                 entries = summary[budget].get(optimizer, {}).get("runs", [])
                 if not entries:
                     continue
-                x, band = _curves([e["stages"][stage]["curve"] for e in entries])
+                x, band = curves_band([e["stages"][stage]["curve"] for e in entries])
                 ax.fill_between(x, band[0], band[2], color=COLORS[optimizer], alpha=0.25, lw=0)
                 ax.plot(x, band[1], color=COLORS[optimizer], lw=1.5, label=f"{LABELS[optimizer]}, median")
             ax.set(xlabel="evaluations", ylabel="best cost", title=f"{budget} budget, stage {stage}")
@@ -286,7 +294,7 @@ def figures(summary: dict, out: Path) -> list[Path]:
     return paths
 
 
-def _curves(curves: list[dict]) -> tuple[np.ndarray, np.ndarray]:
+def curves_band(curves: list[dict]) -> tuple[np.ndarray, np.ndarray]:
     """Best-so-far curves on one evaluation grid (each held constant between its epochs): (x, [min,
     median, max])."""
     x = np.unique(np.concatenate([c["evaluations"] for c in curves]))
