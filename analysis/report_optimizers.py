@@ -11,9 +11,8 @@ import html
 import json
 from pathlib import Path
 
-from pipeline.comparison.run import LABELS
+from pipeline.comparison.run import TABLE_HEADER, table_rows
 from pipeline.optimize.profile import OPTIMIZERS
-from pipeline.optimize.run import STAGES
 
 
 class ComparisonMissing(ValueError):
@@ -60,47 +59,8 @@ def results(run_dir: Path) -> dict:
 def section(run_dir: Path) -> str:
     """The HTML of the optimizer comparison."""
     record = _read(run_dir)
-    rows = []
-    for budget, groups in record["summary"].items():
-        size = record["budgets"][budget]
-        for optimizer in OPTIMIZERS:
-            if optimizer not in groups:
-                continue
-            g = groups[optimizer]
-            cost, stages = g["cost"], g["stages"]
-            name, spread = max(g["parameter_spread"].items(), key=lambda kv: kv[1])
-            rows.append(
-                [
-                    f"{html.escape(budget)} ({size['pso_particles']} × {size['pso_epochs']})",
-                    html.escape(LABELS[optimizer]),
-                    str(cost["n"]),
-                    f"{cost['median']:.4g} ({cost['min']:.4g}–{cost['max']:.4g})",
-                    ", ".join(str(stages[s]["evaluations"]) for s in STAGES),
-                    ", ".join(f"{stages[s]['evaluations_to_1_percent']['median']:.0f}" for s in STAGES),
-                    ", ".join(f"{100 * stages[s]['on_a_bound']:.0f} %" for s in STAGES),
-                    f"{100 * spread:.0f} % (<code>{html.escape(name)}</code>)",
-                ]
-            )
-        if "mann_whitney_p" in groups:
-            rows.append(
-                [
-                    html.escape(budget),
-                    "Mann–Whitney U, final costs",
-                    "",
-                    f"p = {groups['mann_whitney_p']:.2g}",
-                ]
-                + [""] * 4
-            )
-    header = [
-        "budget (PSO particles × epochs)",
-        "optimizer",
-        "seeds",
-        "final cost: median (range)",
-        "evaluations per stage: tonic, synapses",
-        "evaluations to within 1 % of the final best (median)",
-        "best parameters on a bound",
-        "largest spread of a best parameter over seeds",
-    ]
+    header = TABLE_HEADER
+    rows = [[html.escape(cell) for cell in row] for row in table_rows(record)]
     head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
     body = "".join("<tr>" + "".join(f"<td>{c}</td>" for c in row) + "</tr>" for row in rows)
     folder = run_dir / "optimizers"

@@ -217,21 +217,23 @@ def _on_bound_share(entries, stage: str, tolerance=1e-3) -> float:
     return float(np.mean([min(p, 1 - p) <= tolerance for p in positions]))
 
 
-def verdict(summary: dict) -> str:
-    """Which optimizer the measurements favour, in one sentence per budget (from the numbers only)."""
+def verdict(summary: dict, significance: float = 0.05) -> str:
+    """What the final costs say, one sentence per budget (from the numbers only): which optimizer is better
+    where the Mann-Whitney test finds a difference at `significance`, otherwise that none is detectable."""
     sentences = []
     for budget, groups in summary.items():
         if not set(OPTIMIZERS) <= set(groups):
             continue
         pso, cma = (groups[o]["cost"]["median"] for o in OPTIMIZERS)
-        better = "cmaes" if cma < pso else "pso"
-        p = groups["mann_whitney_p"]
-        strength = "significant" if p < 0.05 else "not significant"
-        n = groups["pso"]["cost"]["n"]
-        sentences.append(
-            f"{budget} budget: {LABELS[better]} reaches the lower median final cost ({pso:.4g} PSO, "
-            f"{cma:.4g} CMA-ES over {n} seeds; Mann-Whitney p = {p:.2g}, {strength} at 5 %)"
+        p, n = groups["mann_whitney_p"], groups["pso"]["cost"]["n"]
+        numbers = (
+            f"median final cost {pso:.4g} PSO, {cma:.4g} CMA-ES over {n} seeds; Mann-Whitney p = {p:.2g}"
         )
+        if p < significance:
+            better = LABELS["cmaes" if cma < pso else "pso"]
+            sentences.append(f"{budget} budget: {better} is better ({numbers})")
+        else:
+            sentences.append(f"{budget} budget: no difference detectable at {100 * significance:g} % ({numbers})")
     return "; ".join(sentences) + "." if sentences else "no budget has runs of both optimizers."
 
 
@@ -314,29 +316,53 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def markdown(summary: dict) -> str:
-    """The comparison table: per budget and optimizer, final cost, evaluations to 1 %, parameter spread."""
-    lines = [
-        "| budget | optimizer | seeds | final cost: median (min-max) | evaluations per stage | "
-        "to within 1 %: tonic, synapses (median) | parameters on a bound | largest parameter spread |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    for budget, groups in summary.items():
+TABLE_HEADER = (
+    "budget (PSO particles × epochs)",
+    "optimizer",
+    "seeds",
+    "final cost: median (range)",
+    "evaluations per stage: tonic, synapses",
+    "evaluations to within 1 % of the final best (median)",
+    "best parameters on a bound",
+    "largest spread of a best parameter over seeds",
+)
+
+
+def table_rows(record: dict) -> list[list[str]]:
+    """The comparison table's rows (plain text): per budget and optimizer, then the budget's test."""
+    rows = []
+    for budget, groups in record["summary"].items():
+        size = record["budgets"][budget]
         for optimizer in OPTIMIZERS:
             if optimizer not in groups:
                 continue
             g = groups[optimizer]
-            cost = g["cost"]
-            stages = g["stages"]
-            evaluations = ", ".join(str(stages[s]["evaluations"]) for s in STAGES)
-            to_1 = ", ".join(f"{stages[s]['evaluations_to_1_percent']['median']:.0f}" for s in STAGES)
-            bound = ", ".join(f"{100 * stages[s]['on_a_bound']:.0f} %" for s in STAGES)
+            cost, stages = g["cost"], g["stages"]
             name, spread = max(g["parameter_spread"].items(), key=lambda kv: kv[1])
-            lines.append(
-                f"| {budget} | {LABELS[optimizer]} | {cost['n']} | {cost['median']:.4g} ({cost['min']:.4g}-"
-                f"{cost['max']:.4g}) | {evaluations} | {to_1} | {bound} | {100 * spread:.0f} % ({name}) |"
+            rows.append(
+                [
+                    f"{budget} ({size['pso_particles']} × {size['pso_epochs']})",
+                    LABELS[optimizer],
+                    str(cost["n"]),
+                    f"{cost['median']:.4g} ({cost['min']:.4g}–{cost['max']:.4g})",
+                    ", ".join(str(stages[s]["evaluations"]) for s in STAGES),
+                    ", ".join(f"{stages[s]['evaluations_to_1_percent']['median']:.0f}" for s in STAGES),
+                    ", ".join(f"{100 * stages[s]['on_a_bound']:.0f} %" for s in STAGES),
+                    f"{100 * spread:.0f} % ({name})",
+                ]
             )
-    return "\n".join(lines) + "\n"
+        if "mann_whitney_p" in groups:
+            rows.append(
+                [budget, "Mann–Whitney U, final costs", "", f"p = {groups['mann_whitney_p']:.2g}"] + [""] * 4
+            )
+    return rows
+
+
+def markdown(record: dict) -> str:
+    """The comparison table as Markdown, and the verdict."""
+    lines = ["| " + " | ".join(TABLE_HEADER) + " |", "|" + "---|" * len(TABLE_HEADER)]
+    lines += ["| " + " | ".join(row) + " |" for row in table_rows(record)]
+    return "\n".join(lines) + f"\n\n{record['verdict']}\n"
 
 
 def compare(profile_name, fmu: Path, out: Path, workers=None, reuse=(), seeds=None, fractions=None) -> dict:
@@ -361,6 +387,6 @@ def compare(profile_name, fmu: Path, out: Path, workers=None, reuse=(), seeds=No
     }
     out.mkdir(parents=True, exist_ok=True)
     figures(summary, out)
-    atomic_write_text(out / "comparison.md", markdown(summary))
+    atomic_write_text(out / "comparison.md", markdown(record))
     write_json(out / "comparison.json", record)
     return record

@@ -37,7 +37,7 @@ from pipeline.pso.progress import EpochProgress
 from pipeline.sns.balance import GAIN_NEURONS, STUDY_HILTS, STUDY_PSO, STUDY_SYNAPSE_NUMBERS, SYNAPSE_GROUPS
 
 from .evaluate import SwarmEvaluator
-from .profile import Profile
+from .profile import OPTIMIZERS, Profile
 
 
 class Optimizer(NamedTuple):
@@ -50,10 +50,13 @@ class Optimizer(NamedTuple):
     load_checkpoint: Callable
 
 
-OPTIMIZERS = {
+#: the implementation of each of the profile's optimizers (pipeline.optimize.profile.OPTIMIZERS)
+ENGINES = {
     "pso": Optimizer(pso.minimize, pso.PSOResult, pso.config.run_identity, pso.load_checkpoint),
     "cmaes": Optimizer(cmaes.minimize, cmaes.CMAESResult, cmaes.run_identity, cmaes.load_checkpoint),
 }
+
+assert tuple(ENGINES) == OPTIMIZERS
 
 STAGES = {
     "tonic": tuple(f"{n}.I_tonic" for n in GAIN_NEURONS),
@@ -141,7 +144,7 @@ def run_optimization(
                 report = _stage_progress(progress, stage)
                 where = f"in stage {stage} before its first epoch was saved"
                 try:
-                    result = OPTIMIZERS[profile.optimizer].minimize(
+                    result = ENGINES[profile.optimizer].minimize(
                         sub.wrap(evaluator),
                         sub.problem,
                         config,
@@ -192,7 +195,7 @@ def run_optimization(
         "design": design,
         "seed": profile.pso.rng_seed,
         "stages": {
-            s: {k: v for k, v in r.items() if k not in (*OPTIMIZERS, "identity")}
+            s: {k: v for k, v in r.items() if k not in (*ENGINES, "identity")}
             for s, r in stage_records.items()
         },
         "seed_parameters": dict(zip(names, map(float, seed), strict=True)),
@@ -213,7 +216,7 @@ def stage_identity(problem, config) -> dict:
     extend it): the identity its checkpoint is checked against (pipeline.pso.config.run_identity, or
     pipeline.cmaes.run_identity for a CMA-ES configuration)."""
     optimizer = "cmaes" if isinstance(config, cmaes.CMAESConfig) else "pso"
-    return OPTIMIZERS[optimizer].run_identity(problem, config)
+    return ENGINES[optimizer].run_identity(problem, config)
 
 
 def _stage_progress(progress, stage: str):
@@ -225,7 +228,7 @@ def _stage_progress(progress, stage: str):
 def _saved_epoch(optimizer: str, checkpoint: Path, stage: str, n_epochs: int) -> str | None:
     """Where an interrupted stage stands, from its last checkpoint."""
     try:
-        epochs = OPTIMIZERS[optimizer].load_checkpoint(checkpoint)[0].epochs_completed
+        epochs = ENGINES[optimizer].load_checkpoint(checkpoint)[0].epochs_completed
     except (OSError, ValueError):
         return None
     return f"in stage {stage}: epoch {epochs} of {n_epochs} is saved"
@@ -343,4 +346,4 @@ def load_stage(path: Path):
     stage_<name>.json."""
     record_ = json.loads(Path(path).read_text())
     optimizer = record_.get("optimizer", "pso")
-    return OPTIMIZERS[optimizer].result.from_dict(record_[optimizer])
+    return ENGINES[optimizer].result.from_dict(record_[optimizer])

@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from pipeline.comparison.run import compare, curves_band, evaluations_to_within, plan
+from pipeline.comparison.run import compare, curves_band, evaluations_to_within, plan, verdict
 from pipeline.optimize.profile import load_profile
 from pipeline.optimize.run import run_optimization
 
@@ -29,6 +29,19 @@ def test_the_band_holds_each_curve_between_its_epochs():
     assert np.isnan(low[0]) or low[0] == 4.0
     i = x.tolist().index(21)
     assert (low[i], high[i]) == (0.5, 2.0) and median[i] == pytest.approx(1.25)
+
+
+def test_the_verdict_names_a_winner_only_where_the_test_finds_a_difference():
+    def group(costs):
+        return {"cost": {"median": float(np.median(costs)), "n": len(costs)}}
+
+    summary = {
+        "full": {"pso": group([1.0, 1.1]), "cmaes": group([1.0, 1.2]), "mann_whitney_p": 0.7},
+        "0.25x": {"pso": group([1.0, 1.1]), "cmaes": group([2.0, 2.1]), "mann_whitney_p": 0.01},
+    }
+    text = verdict(summary)
+    assert text.startswith("full budget: no difference detectable at 5 %")
+    assert "0.25x budget: PSO (study variant) is better (median final cost 1.05 PSO, 2.05 CMA-ES" in text
 
 
 def test_the_plan_gives_both_optimizers_the_same_seeds_and_budgets(tiny_profile):
