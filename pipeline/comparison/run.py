@@ -182,7 +182,9 @@ def measure(folders: dict[Run, Path]) -> dict:
                 "stages": {
                     stage: {
                         "best_cost": _distribution([e["stages"][stage]["best_cost"] for e in entries]),
-                        "evaluations": entries[0]["stages"][stage]["evaluations"],
+                        # the most any seed used (a CMA-ES run that converged stops early)
+                        "evaluations": max(e["stages"][stage]["evaluations"] for e in entries),
+                        "stopped_early": sum(bool(e["stages"][stage]["stopped_by"]) for e in entries),
                         "evaluations_to_1_percent": _distribution(
                             [e["stages"][stage]["evaluations_to_1_percent"] for e in entries]
                         ),
@@ -233,7 +235,8 @@ def verdict(summary: dict, significance: float = 0.05) -> str:
             better = LABELS["cmaes" if cma < pso else "pso"]
             sentences.append(f"{budget} budget: {better} is better ({numbers})")
         else:
-            sentences.append(f"{budget} budget: no difference detectable at {100 * significance:g} % ({numbers})")
+            level = f"{100 * significance:g} %"
+            sentences.append(f"{budget} budget: no difference detectable at {level} ({numbers})")
     return "; ".join(sentences) + "." if sentences else "no budget has runs of both optimizers."
 
 
