@@ -83,11 +83,25 @@ def _finished(folder: Path) -> dict | None:
     return json.loads(path.read_text()) if path.is_file() else None
 
 
+#: profile sections that set up other commands, not the optimization a folder holds
+_NOT_THE_RUN = ("comparison", "replication")
+
+
+def _settings(profile: dict) -> dict:
+    """A profile's settings as they bear on one optimization: without the files they were read from (a
+    run made in another checkout is the same run) and without the sections of other commands."""
+    return {
+        k: _settings(v) if isinstance(v, dict) else v
+        for k, v in profile.items()
+        if k != "source" and k not in _NOT_THE_RUN
+    }
+
+
 def _matches(result: dict, profile: Profile) -> bool:
-    """A finished optimize folder is this run: the same profile in every setting (its file path aside)."""
-    found = {k: v for k, v in result["profile"].items() if k != "source"}
+    """A finished optimize folder is this run: the same profile in every setting of the optimization."""
+    found = _settings(result["profile"])
     # through JSON, as the folder's result.json was written: tuples become lists
-    wanted = {k: v for k, v in json.loads(json.dumps(profile.to_dict())).items() if k != "source"}
+    wanted = _settings(json.loads(json.dumps(profile.to_dict())))
     found.setdefault("optimizer", "pso")  # folders written before the optimizer was recorded
     found.setdefault("cmaes", wanted["cmaes"])
     return found == wanted and set(result["stages"]) == set(STAGES)

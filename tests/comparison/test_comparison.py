@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from pipeline.comparison.run import compare, curves_band, evaluations_to_within, plan, verdict
+from pipeline.comparison.run import _matches, compare, curves_band, evaluations_to_within, plan, verdict
 from pipeline.optimize.profile import load_profile
 from pipeline.optimize.run import run_optimization
 
@@ -54,6 +54,21 @@ def test_the_plan_gives_both_optimizers_the_same_seeds_and_budgets(tiny_profile)
         evaluations = 4 * (run.profile.pso.n_epochs + 1)
         if run.optimizer == "cmaes":
             assert config.population_for(3) * (config.n_epochs + 1) <= evaluations
+
+
+def test_a_finished_run_matches_from_another_checkout_and_not_with_other_settings(tiny_profile):
+    run = plan(tiny_profile, seeds=1, fractions=[1.0])[0]
+    written = json.loads(json.dumps(run.profile.to_dict()))
+    result = {"profile": written, "stages": {"tonic": {}, "synapses": {}}}
+    # the same run made in another checkout, by a profile with other comparison and replication sizes
+    for section in (written, written["experiment"], written["base_experiment"]):
+        section["source"] = "/elsewhere/" + str(section["source"]).lstrip("/")
+    written["comparison"] = {"seeds": 9, "budgets": [0.5]}
+    written["replication"] = dict(written["replication"], seeds=9)
+    assert _matches(result, run.profile)
+    written["pso"] = dict(written["pso"], w=written["pso"]["w"] + 0.1)
+    assert not _matches(result, run.profile)
+    assert not _matches({"profile": run.profile.to_dict(), "stages": {"tonic": {}}}, run.profile)
 
 
 def test_a_comparison_reuses_a_finished_run_and_writes_its_files(plant_fmu, tiny_profile, tmp_path):
