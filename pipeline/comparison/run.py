@@ -246,8 +246,10 @@ def verdict(summary: dict, significance: float = 0.05) -> str:
             f"median final cost {pso:.4g} PSO, {cma:.4g} CMA-ES over {n} seeds; Mann-Whitney p = {p:.2g}"
         )
         if p < significance:
-            better = LABELS["cmaes" if cma < pso else "pso"]
-            sentences.append(f"{budget} budget: {better} is better ({numbers})")
+            winner = LABELS["cmaes" if cma < pso else "pso"]
+            # the size beside the significance: a clear order can still be a small difference
+            margin = f"{100 * abs(pso - cma) / max(pso, cma):.2g} % of the cost"
+            sentences.append(f"{budget} budget: {winner} is better, by {margin} ({numbers})")
         else:
             level = f"{100 * significance:g} %"
             sentences.append(f"{budget} budget: no difference detectable at {level} ({numbers})")

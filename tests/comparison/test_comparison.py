@@ -41,7 +41,8 @@ def test_the_verdict_names_a_winner_only_where_the_test_finds_a_difference():
     }
     text = verdict(summary)
     assert text.startswith("full budget: no difference detectable at 5 %")
-    assert "0.25x budget: PSO (study variant) is better (median final cost 1.05 PSO, 2.05 CMA-ES" in text
+    better = "0.25x budget: PSO (study variant) is better, by 49 % of the cost"
+    assert f"{better} (median final cost 1.05 PSO, 2.05 CMA-ES" in text
 
 
 def test_the_plan_gives_both_optimizers_the_same_seeds_and_budgets(tiny_profile):
