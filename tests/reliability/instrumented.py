@@ -63,7 +63,7 @@ def count_evaluations(calls: Path) -> None:
     from pipeline.optimize.evaluate import SwarmEvaluator
 
     stage = ["-"]
-    evaluate, minimize = SwarmEvaluator.__call__, run.minimize
+    evaluate = SwarmEvaluator.__call__
 
     def logged_evaluate(self, X):
         with open(calls, "a") as handle:
@@ -72,15 +72,19 @@ def count_evaluations(calls: Path) -> None:
             os.fsync(handle.fileno())
         return evaluate(self, X)
 
-    def staged_minimize(*args, checkpoint, **kwargs):
-        stage[0] = Path(checkpoint).stem.removeprefix("checkpoint_")
-        try:
-            return minimize(*args, checkpoint=checkpoint, **kwargs)
-        finally:
-            stage[0] = "-"
+    def staged(minimize):
+        def staged_minimize(*args, checkpoint, **kwargs):
+            stage[0] = Path(checkpoint).stem.removeprefix("checkpoint_")
+            try:
+                return minimize(*args, checkpoint=checkpoint, **kwargs)
+            finally:
+                stage[0] = "-"
+
+        return staged_minimize
 
     SwarmEvaluator.__call__ = logged_evaluate
-    run.minimize = staged_minimize
+    # every optimizer's stages (PSO, CMA-ES) run through the engine table
+    run.ENGINES = {name: e._replace(minimize=staged(e.minimize)) for name, e in run.ENGINES.items()}
 
 
 def main(argv: list[str]) -> int:
