@@ -17,7 +17,7 @@ CONTROLLERS := $(BUILD)/fmu/SNSController.fmu $(BUILD)/fmu/fmi3/SNSController.fm
 CONTROLLER_SOURCES := $(shell find pipeline/sns pipeline/cosim -name '*.py' -o -name '*.toml')
 
 .DEFAULT_GOAL := help
-.PHONY: help setup fmu check-fmu reference test lint clean pipeline bench analysis pso report replicate screen search ssp
+.PHONY: help setup fmu check-fmu reference test lint clean pipeline bench analysis pso report replicate compare screen search ssp
 
 help: ## list the targets
 	@grep -E '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  %-12s %s\n", $$1, $$2}'
@@ -62,7 +62,7 @@ DRIVEN := $(BUILD)/fmu/BlockPersonDrivenPlatform.fmu
 # on the sources whose code computes it; `python -m pipeline step` runs one and records its inputs' digest
 STEPS_MK := $(BUILD)/pipeline/steps.mk
 # read (and so written) only for the goals that run steps
-ifneq ($(filter pipeline report analysis pso replicate screen $(BUILD)/pipeline/%,$(MAKECMDGOALS)),)
+ifneq ($(filter pipeline report analysis pso replicate compare screen $(BUILD)/pipeline/%,$(MAKECMDGOALS)),)
 $(STEPS_MK): $(shell find fmu pipeline analysis -name '*.py' -not -path '*/__pycache__/*') $(STAMP)
 	$(PY) -m pipeline makefile --out $@
 include $(STEPS_MK)
@@ -70,6 +70,8 @@ endif
 REPORT := $(STEP_report)
 
 replicate: $(STEP_replication) ## the replication scorecard of PROFILE (the study's claims, our PSO over its seeds)
+
+compare: $(STEP_optimizers) ## PSO against CMA-ES on equal budgets over seeds (PROFILE's [comparison])
 
 screen: $(STEP_screening) ## the scorecard's sensitivity to the open choices (Morris, Sobol')
 

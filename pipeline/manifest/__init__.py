@@ -37,7 +37,7 @@ from pipeline.provenance import file_sha256
 PROJECT_ROOT = PACKAGES_ROOT
 PACKAGES = ("fmu", "pipeline", "analysis")
 #: the kinds of file beside a module that its code reads
-DATA_SUFFIXES = (".toml", ".c", ".h", ".mo", ".order", ".csv", ".json", ".md", ".html", ".css")
+DATA_SUFFIXES = (".toml", ".c", ".h", ".mo", ".order", ".csv", ".json", ".md", ".html", ".css", ".js")
 #: data folders read by one module only (a source where that module is), or by none (None): the profiles
 #: are not sources (a run names its profile, an input file of the steps that read it)
 READ_BY = {
@@ -158,6 +158,15 @@ STEPS: tuple[Step, ...] = (
         ("pipeline.cli", "pipeline.replication.cli"), fmus=("plant",), after=("opt",),
         products=("scorecard.md",),
     ),
+    # PSO against CMA-ES over the profile's [comparison] seeds and budgets; the replication's PSO runs at the
+    # full budget are the same runs and are reused
+    Step(
+        "optimizers", "optimizers", "comparison.json", "pipeline",
+        (("compare-optimizers", "--profile", "{profile}", "--fmu", "{plant}", "--reuse", "{run}/opt",
+          "{run}/seeds", "--out", "{out}"),),
+        ("pipeline.cli", "pipeline.comparison.cli"), fmus=("plant",), after=("replication",),
+        products=("comparison.md", "convergence.png", "costs.png", "parameters.png"),
+    ),
     Step(
         "screening", "screening", "sensitivity.json", "pipeline",
         (("screen", "--profile", "{profile}", "--fmu", "{plant}", "--force", "--out", "{out}"),),
@@ -173,7 +182,7 @@ STEPS: tuple[Step, ...] = (
         (("report", "--run-dir", "{run}", "--out", "{out}", "--results", "{run}/results.json"),),
         ("analysis.report",), profile=False,
         after=("passive", "fsa", "analysis_pre", "pso", "pso_coactivation", "analysis_post",
-               "analysis_study", "network", "replication", "screening"),
+               "analysis_study", "network", "replication", "optimizers", "screening"),
     ),
 )  # fmt: skip
 BY_NAME = {s.name: s for s in STEPS}

@@ -19,22 +19,44 @@ import io
 import json
 import math
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
+from pipeline import cmaes, pso
 from pipeline.cosim.master import ClosedLoop
 from pipeline.cosim.runfiles import write_json
 from pipeline.files import atomic_write_text
 from pipeline.interrupt import Interrupted
-from pipeline.profile import Profile
+from pipeline.profile import OPTIMIZERS, Profile
 from pipeline.provenance import file_sha256, record, source_digest
-from pipeline.pso import CheckpointMismatchError, PSOResult, load_checkpoint, minimize, subproblem
-from pipeline.pso.config import fingerprint, identity_differences, run_identity
+from pipeline.pso import CheckpointMismatchError, subproblem
+from pipeline.pso.config import fingerprint, identity_differences
 from pipeline.pso.progress import EpochProgress
 from pipeline.sns.balance import GAIN_NEURONS, STUDY_HILTS, STUDY_PSO, STUDY_SYNAPSE_NUMBERS, SYNAPSE_GROUPS
 
 from .swarm_evaluator import SwarmEvaluator
+
+
+class Optimizer(NamedTuple):
+    """An optimizer of the stages: the same contract as pipeline.pso.minimize, its result class, its run
+    identity and its checkpoint reader."""
+
+    minimize: Callable
+    result: type
+    run_identity: Callable
+    load_checkpoint: Callable
+
+
+#: the implementation of each of the profile's optimizers (pipeline.profile.OPTIMIZERS)
+ENGINES = {
+    "pso": Optimizer(pso.minimize, pso.PSOResult, pso.config.run_identity, pso.load_checkpoint),
+    "cmaes": Optimizer(cmaes.minimize, cmaes.CMAESResult, cmaes.run_identity, cmaes.load_checkpoint),
+}
+
+assert tuple(ENGINES) == OPTIMIZERS
 
 STAGES = {
     "tonic": tuple(f"{n}.I_tonic" for n in GAIN_NEURONS),
@@ -99,7 +121,8 @@ def run_optimization(
     stage_records = {}
     previous = _stage_files(out, "tonic")["result"]
     if "tonic" not in stages and previous.is_file():  # stage 2 alone continues from stage 1's best
-        identity = stage_identity(stage_problem("tonic", seed).problem, profile.pso)
+        tonic = stage_problem("tonic", seed).problem
+        identity = stage_identity(tonic, profile.stage_config(tonic.n_dims))
         stage_records["tonic"], current = _finished_stage(previous, names, identity)
     where = "before the first stage started"
     with SwarmEvaluator(fmu_path, profile.experiment, workers, profile.backend, cluster) as evaluator:
@@ -109,10 +132,11 @@ def run_optimization(
             for stage in stages:
                 files = _stage_files(out, stage)
                 sub = stage_problem(stage, current)
-                identity = stage_identity(sub.problem, profile.pso)
+                config = profile.stage_config(sub.problem.n_dims)
+                identity = stage_identity(sub.problem, config)
                 if resume and files["result"].is_file():
                     done, best = _finished_stage(files["result"], names, identity)
-                    if done["epochs"] == profile.pso.n_epochs:
+                    if done["epochs"] == config.n_epochs:
                         stage_records[stage], current = done, best
                         continue
                     # more (or fewer) epochs asked for: the checkpoint extends the stage, or refuses
@@ -120,16 +144,18 @@ def run_optimization(
                 report = _stage_progress(progress, stage)
                 where = f"in stage {stage} before its first epoch was saved"
                 try:
-                    result = minimize(
+                    result = ENGINES[profile.optimizer].minimize(
                         sub.wrap(evaluator),
                         sub.problem,
-                        profile.pso,
+                        config,
                         checkpoint=files["checkpoint"],
                         resume=resume and files["checkpoint"].is_file(),
                         progress=report,
                     )
                 except Interrupted:
-                    where = _saved_epoch(files["checkpoint"], stage, profile.pso.n_epochs) or where
+                    where = (
+                        _saved_epoch(profile.optimizer, files["checkpoint"], stage, config.n_epochs) or where
+                    )
                     raise
                 finally:
                     if isinstance(report, EpochProgress):
@@ -141,6 +167,7 @@ def run_optimization(
                 result.write_history_csv(files["history"])
                 stage_records[stage] = {
                     "stage": stage,
+                    "optimizer": profile.optimizer,
                     "free": list(STAGES[stage]),
                     "coordinates": "log" if sub.log_scale else "linear",
                     "identity": identity,
@@ -153,7 +180,7 @@ def run_optimization(
                     "epochs": result.epochs_completed,
                     "evaluations": result.n_evaluations,
                     "penalized": result.n_penalized,
-                    "pso": result.to_dict(),
+                    profile.optimizer: result.to_dict(),
                     # this invocation's time; a resumed stage reports only the part run after resuming
                     "wall_time_s": time.perf_counter() - stage_started,
                 }
@@ -168,7 +195,8 @@ def run_optimization(
         "design": design,
         "seed": profile.pso.rng_seed,
         "stages": {
-            s: {k: v for k, v in r.items() if k not in ("pso", "identity")} for s, r in stage_records.items()
+            s: {k: v for k, v in r.items() if k not in (*ENGINES, "identity")}
+            for s, r in stage_records.items()
         },
         "seed_parameters": dict(zip(names, map(float, seed), strict=True)),
         "seed_cost": seed_score.get("cost"),
@@ -185,8 +213,10 @@ def run_optimization(
 
 def stage_identity(problem, config) -> dict:
     """Everything that determines a stage's result except its number of epochs (which may be raised to
-    extend it): the identity its checkpoint is checked against (pipeline.pso.config.run_identity)."""
-    return run_identity(problem, config)
+    extend it): the identity its checkpoint is checked against (pipeline.pso.config.run_identity, or
+    pipeline.cmaes.run_identity for a CMA-ES configuration)."""
+    optimizer = "cmaes" if isinstance(config, cmaes.CMAESConfig) else "pso"
+    return ENGINES[optimizer].run_identity(problem, config)
 
 
 def _stage_progress(progress, stage: str):
@@ -195,10 +225,10 @@ def _stage_progress(progress, stage: str):
     )
 
 
-def _saved_epoch(checkpoint: Path, stage: str, n_epochs: int) -> str | None:
+def _saved_epoch(optimizer: str, checkpoint: Path, stage: str, n_epochs: int) -> str | None:
     """Where an interrupted stage stands, from its last checkpoint."""
     try:
-        epochs = load_checkpoint(checkpoint)[0].epochs_completed
+        epochs = ENGINES[optimizer].load_checkpoint(checkpoint)[0].epochs_completed
     except (OSError, ValueError):
         return None
     return f"in stage {stage}: epoch {epochs} of {n_epochs} is saved"
@@ -311,6 +341,9 @@ def write_tables(out: Path, seed: dict[str, float], best: dict[str, float]) -> N
         atomic_write_text(out / f"{stem}.md", _markdown(rows))
 
 
-def load_stage(path: Path) -> PSOResult:
-    """A stage's PSO result from its stage_<name>.json."""
-    return PSOResult.from_dict(json.loads(Path(path).read_text())["pso"])
+def load_stage(path: Path):
+    """A stage's optimizer result (pipeline.pso.PSOResult or pipeline.cmaes.CMAESResult) from its
+    stage_<name>.json."""
+    record_ = json.loads(Path(path).read_text())
+    optimizer = record_.get("optimizer", "pso")
+    return ENGINES[optimizer].result.from_dict(record_[optimizer])
