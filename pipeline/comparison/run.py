@@ -29,9 +29,9 @@ from scipy.stats import mannwhitneyu  # noqa: E402
 from pipeline.cosim.runfiles import write_json  # noqa: E402
 from pipeline.files import atomic_write_text  # noqa: E402
 from pipeline.optimize.cli import RESUMABLE  # noqa: E402
-from pipeline.profile import OPTIMIZERS, Profile, load_profile  # noqa: E402
 from pipeline.optimize.resources import prepare_run  # noqa: E402
 from pipeline.optimize.run import STAGES, load_stage, run_optimization  # noqa: E402
+from pipeline.profile import OPTIMIZERS, Profile, load_profile  # noqa: E402
 from pipeline.rundir import OutputFolder  # noqa: E402
 
 #: "within 1 % of the final best": the first epoch whose best cost is at most (1 + this) x the final best

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from pipeline.cmaes import load_checkpoint as cmaes_checkpoint
-from pipeline.profile import ProfileError, load_profile
 from pipeline.optimize.run import STAGES, load_stage, run_optimization
+from pipeline.profile import ProfileError, load_profile
 from pipeline.pso import load_checkpoint as pso_checkpoint
 
 REPO = Path(__file__).resolve().parents[2]
