@@ -10,6 +10,7 @@ recorded data), and whether each result is current for today's inputs:
                                                Peterka's protocol               (python -m analysis frequency)
     network.svg                                the wiring diagram                (python -m pipeline network)
     replication/, screening/                   scorecard.json, sensitivity.json  (replicate, screen)
+    optimizers/                                comparison.json, figures          (compare-optimizers)
     check/accuracy.json                        the FMU's accuracy                (python -m fmu accuracy)
 
 Figures are embedded (PNG as data URIs, the diagram as inline SVG), so the page opens without a server.
@@ -43,7 +44,7 @@ from pipeline.cosim.runfiles import write_json  # noqa: E402
 from pipeline.files import atomic_write_text  # noqa: E402
 from pipeline.manifest import STEPS, folder, status  # noqa: E402
 
-from . import report_replication  # noqa: E402
+from . import report_animation, report_optimizers, report_replication  # noqa: E402
 from .report_frequency import frequency_report  # noqa: E402
 
 #: the page's template and stylesheet (package data), apart from the code that gathers what they show
@@ -286,6 +287,8 @@ def build_report(run_dir: Path, out_dir: Path, results_path: Path) -> dict:
         metrics={"header": ["metric", *RUNS.values()], "rows": metric_rows},
         cost_note=cost_note,
         replication=report_replication.context(run_dir),
+        animation=report_animation.context(run_dir, Path(fmu_input["path"])),
+        optimizers=report_optimizers.context(run_dir),
         fig3=_png(fig3),
         fig4=[(RUNS[n], _png(fig)) for n, fig in fig4.items()],
         table1=table1,
@@ -331,6 +334,7 @@ def build_report(run_dir: Path, out_dir: Path, results_path: Path) -> dict:
             for label, r in optimizations.items()
         },
         "replication": report_replication.results(run_dir),
+        "optimizers": report_optimizers.results(run_dir),
         "frequency_response": frequency.results,
         "wall_times_s": step_times | {"report (s)": time.perf_counter() - started},
         "provenance": {

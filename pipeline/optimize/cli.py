@@ -1,4 +1,4 @@
-"""``python -m pipeline optimize``: the study's two-stage PSO of the balance SNS.
+"""``python -m pipeline optimize``: the study's two-stage PSO of the balance SNS, or CMA-ES on its search.
 
 Examples
 --------
@@ -9,6 +9,7 @@ Examples
     python -m pipeline optimize --profile paper --resume --out build/opt/paper     # after an interruption
     python -m pipeline optimize --profile paper --stop-when converged --out build/opt/paper-converged
     python -m pipeline optimize --profile paper --cluster local --workers 2 --out build/opt/paper
+    python -m pipeline optimize --profile paper --optimizer cmaes --out build/opt/paper-cmaes
     python -m pipeline optimize --profile paper --cluster tcp://10.0.0.5:8786 --out build/opt/paper
 
 --cluster evaluates the swarms on Dask (docs/cluster.md): `local` starts a LocalCluster on the loopback
@@ -38,7 +39,7 @@ from pathlib import Path
 
 from fmu.freshness import default_plant_fmu, plant_fmu_help, require_current_fmu
 from pipeline.interrupt import Interrupted
-from pipeline.profile import load_profile
+from pipeline.profile import OPTIMIZERS, load_profile
 from pipeline.pso import CONVERGENCE_PATIENCE, CONVERGENCE_RTOL, STOP_CRITERIA
 from pipeline.rundir import OutputFolder, add_force_option, check_output_path
 
@@ -62,6 +63,11 @@ def register(subparsers) -> None:
     p.add_argument("--cost", choices=("study", "coactivation"), help="cost variant (overrides the profile)")
     p.add_argument("--reading", help="a reading of the study's open choices (overrides the profile's)")
     p.add_argument(
+        "--optimizer",
+        choices=OPTIMIZERS,
+        help="pso (the study's, the default) or cmaes (CMA-ES on the same search); overrides the profile",
+    )
+    p.add_argument(
         "--workers", type=int, help="worker processes, local or of --cluster local (default: all cores)"
     )
     p.add_argument(
@@ -77,8 +83,9 @@ def register(subparsers) -> None:
     p.add_argument(
         "--stop-when",
         choices=STOP_CRITERIA,
-        help=f"stop each stage once it has converged (its best cost improved by at most {CONVERGENCE_RTOL:g} "
-        f"over the last {CONVERGENCE_PATIENCE} epochs); default: every epoch of the profile (the study's)",
+        help=f"(PSO) stop each stage once it has converged (its best cost improved by at most "
+        f"{CONVERGENCE_RTOL:g} over the last {CONVERGENCE_PATIENCE} epochs); default: every epoch of the "
+        "profile (the study's)",
     )
     p.add_argument("--fmu", type=Path, help=plant_fmu_help())
     p.add_argument("--out", type=Path, required=True, help="output folder")
@@ -87,7 +94,9 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     check_output_path(args.out)
-    profile = load_profile(args.profile, seed=args.seed, cost=args.cost, reading=args.reading)
+    profile = load_profile(
+        args.profile, seed=args.seed, cost=args.cost, reading=args.reading, optimizer=args.optimizer
+    )
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
     if args.cluster is not None:
