@@ -167,3 +167,10 @@ def test_bad_profiles_are_refused(tmp_path):
         load_profile("papr")
     assert load_profile("quick", cost="coactivation").experiment.cost.weight_coactivation > 0
     assert np.isclose(load_profile("paper").experiment.duration_s, 60.0)
+
+
+def test_the_convergence_stop_is_refused_for_cma_es_before_anything_is_written(plant_fmu, tmp_path):
+    profile = load_profile("quick", optimizer="cmaes")
+    with pytest.raises(ValueError, match="stop_when='converged' is an option of the PSO.*'cmaes'"):
+        run_optimization(profile, plant_fmu, tmp_path / "out", stop_when="converged", progress=None)
+    assert not (tmp_path / "out").exists()
