@@ -2,9 +2,10 @@
 
 Compute only; plotting is in :mod:`analysis.bode`.
 
-* :class:`FRFCurve` — a labelled complex frequency response (output/input) at given frequencies, with
-  optional coherence. Model curves come from :func:`curve_from_frd` / :func:`curve_from_system`; empirical
-  ones from :func:`estimate_frequency_response`.
+* :class:`FRFCurve` — a labelled SISO ``control.FrequencyResponseData`` with the statistics of its estimate
+  (coherence, confidence radius, input amplitude, averages). Model curves come from
+  :meth:`FRFCurve.from_frd` / :meth:`FRFCurve.from_system`; empirical ones from
+  :func:`estimate_frequency_response`.
 * :func:`estimate_frequency_response` — gain, phase and coherence of a sampled output ``y(t)`` relative to
   the sampled input ``u(t)`` for the stimuli of :mod:`analysis.stimulus`:
 
@@ -55,8 +56,6 @@ __all__ = [
     "FRFCurve",
     "angle_response",
     "band_curve",
-    "curve_from_frd",
-    "curve_from_system",
     "estimate_band_frequency_response",
     "estimate_frequency_response",
     "frf_table",
@@ -92,16 +91,19 @@ def unwrap_phase_deg(response, anchor_deg: float = 0.0) -> np.ndarray:
 
 @dataclass(frozen=True)
 class FRFCurve:
-    """A labelled frequency response (complex output/input ratio) at strictly increasing frequencies.
+    """A labelled SISO frequency response and the statistics of its estimate.
+
+    The response itself (frequencies in rad/s and complex output/input ratios) is a python-control
+    ``FrequencyResponseData`` (:attr:`frd`), so that model and estimate are one kind of object and their
+    algebra is python-control's; the curve adds what an estimate knows beside it. Build one with
+    :meth:`from_frd` or :meth:`from_system` (models) or :meth:`from_arrays` (measured values).
 
     Parameters
     ----------
     label : str
         Short name, used in tables and legends (letters, digits, ``_ . + -``).
-    freq_hz : array_like
-        Strictly increasing frequencies (Hz), > 0.
-    response : array_like of complex
-        Output/input ratio at each frequency (e.g. rad/rad).
+    frd : control.FrequencyResponseData
+        SISO, continuous time, at strictly increasing frequencies > 0 (rad/s), finite response.
     coherence : array_like, optional
         Magnitude-squared coherence in [0, 1] (NaN where undefined); empirical curves only.
     input_amplitude : array_like, optional
@@ -117,8 +119,7 @@ class FRFCurve:
     """
 
     label: str
-    freq_hz: np.ndarray
-    response: np.ndarray
+    frd: control.FrequencyResponseData
     coherence: np.ndarray | None = None
     input_amplitude: np.ndarray | None = None
     n_averages: int | None = None
@@ -130,20 +131,22 @@ class FRFCurve:
             raise ValueError(
                 f"label must be a non-empty string of letters, digits, _ . + -; got {self.label!r}"
             )
-        f = np.asarray(self.freq_hz, dtype=float)
-        h = np.asarray(self.response, dtype=complex)
-        if f.ndim != 1 or f.size == 0 or h.shape != f.shape:
+        frd = self.frd
+        if not isinstance(frd, control.FrequencyResponseData) or not frd.issiso() or not frd.isctime():
             raise ValueError(
-                f"freq_hz {f.shape} and response {h.shape} must be 1-D of the same non-zero length"
+                f"frd of curve {self.label!r} must be a SISO continuous-time control.FrequencyResponseData,"
+                f" got {frd!r:.80}"
             )
+        f = self.freq_hz
+        if f.size == 0:
+            raise ValueError(f"curve {self.label!r} has no frequencies")
         if not np.all(np.isfinite(f)) or np.any(f <= 0) or np.any(np.diff(f) <= 0):
             raise ValueError(f"freq_hz must be finite, > 0 and strictly increasing (curve {self.label!r})")
+        h = self.response
         if not np.all(np.isfinite(h)):
             raise ValueError(
                 f"response of curve {self.label!r} has non-finite values at {f[~np.isfinite(h)][:3]} Hz"
             )
-        object.__setattr__(self, "freq_hz", f)
-        object.__setattr__(self, "response", h)
         for name in ("coherence", "input_amplitude", "confidence_radius"):
             v = getattr(self, name)
             if v is not None:
@@ -151,6 +154,63 @@ class FRFCurve:
                 if v.shape != f.shape:
                     raise ValueError(f"{name} must have the shape of freq_hz {f.shape}, got {v.shape}")
                 object.__setattr__(self, name, v)
+
+    @classmethod
+    def from_arrays(cls, label: str, freq_hz, response, **statistics) -> FRFCurve:
+        """A curve of complex ``response`` values at ``freq_hz`` (Hz); ``statistics`` as the fields."""
+        f = np.asarray(freq_hz, dtype=float)
+        h = np.asarray(response, dtype=complex)
+        if f.ndim != 1 or f.size == 0 or h.shape != f.shape:
+            raise ValueError(
+                f"freq_hz {f.shape} and response {h.shape} must be 1-D of the same non-zero length"
+            )
+        return cls(label, control.frd(h, 2.0 * np.pi * f), **statistics)
+
+    @classmethod
+    def from_frd(
+        cls, label: str, frd: control.FrequencyResponseData, output=0, input=0, **statistics
+    ) -> FRFCurve:
+        """The curve of one output/input pair (indices or signal names) of a ``FrequencyResponseData``."""
+        if not isinstance(frd, control.FrequencyResponseData):
+            raise ValueError(f"frd must be a control.FrequencyResponseData, got {type(frd).__name__}")
+        i = _signal_index(frd.output_labels, output, "output")
+        j = _signal_index(frd.input_labels, input, "input")
+        return cls(label, frd[i, j], **statistics)
+
+    @classmethod
+    def from_system(cls, label: str, sys: control.LTI, freq_hz, output=0, input=0, **statistics) -> FRFCurve:
+        """The curve of one output/input pair of a python-control system evaluated at ``freq_hz`` (Hz)."""
+        if not isinstance(sys, control.LTI) or isinstance(sys, control.FrequencyResponseData):
+            raise ValueError(
+                f"sys must be a python-control LTI system (use from_frd for frequency response data), got"
+                f" {type(sys).__name__}"
+            )
+        # checked here, not only by the curve: control.frd sorts a system's frequencies without a word
+        f = np.asarray(freq_hz, dtype=float)
+        if (
+            f.ndim != 1
+            or f.size == 0
+            or not np.all(np.isfinite(f))
+            or np.any(f <= 0)
+            or np.any(np.diff(f) <= 0)
+        ):
+            raise ValueError("freq_hz must be a non-empty, finite, positive, strictly increasing 1-D array")
+        return cls.from_frd(label, control.frd(sys, 2.0 * np.pi * f), output, input, **statistics)
+
+    @property
+    def omega(self) -> np.ndarray:
+        """Frequencies (rad/s), those of :attr:`frd`."""
+        return self.frd.omega
+
+    @property
+    def freq_hz(self) -> np.ndarray:
+        """Frequencies (Hz)."""
+        return self.frd.omega / (2.0 * np.pi)
+
+    @property
+    def response(self) -> np.ndarray:
+        """Complex output/input ratio at each frequency (e.g. rad/rad)."""
+        return self.frd.frdata[0, 0]
 
     @property
     def gain(self) -> np.ndarray:
@@ -207,15 +267,22 @@ class FRFCurve:
 
     def in_band(self, band_hz: tuple[float, float]) -> FRFCurve:
         """The part of the curve with ``band_hz[0] <= f <= band_hz[1]``."""
-        mask = _band_mask(self.freq_hz, band_hz)
+        return self.select(_band_mask(self.freq_hz, band_hz))
+
+    def select(self, mask) -> FRFCurve:
+        """The points where the boolean ``mask`` (one per frequency) is true, with their statistics."""
+        mask = np.asarray(mask)
+        if mask.dtype != bool or mask.shape != self.omega.shape:
+            raise ValueError(
+                f"mask must be boolean of shape {self.omega.shape}, got {mask.dtype} {mask.shape}"
+            )
 
         def sub(v):
             return None if v is None else v[mask]
 
         return FRFCurve(
             self.label,
-            self.freq_hz[mask],
-            self.response[mask],
+            control.frd(self.response[mask], self.omega[mask]),
             sub(self.coherence),
             sub(self.input_amplitude),
             self.n_averages,
@@ -232,31 +299,6 @@ def angle_response(
     s = control.frd(1j * frd.omega, frd.omega)
     both = frd[:, angle] + frd[:, velocity] * s
     return control.frd(both.frdata, frd.omega, inputs=[angle], outputs=frd.output_labels)
-
-
-def curve_from_frd(frd: control.FrequencyResponseData, label: str, output=0, input=0) -> FRFCurve:
-    """:class:`FRFCurve` of one output/input pair of a ``control.FrequencyResponseData``.
-
-    ``output`` and ``input`` are indices or signal names.
-    """
-    if not isinstance(frd, control.FrequencyResponseData):
-        raise ValueError(f"frd must be a control.FrequencyResponseData, got {type(frd).__name__}")
-    i = _signal_index(frd.output_labels, output, "output")
-    j = _signal_index(frd.input_labels, input, "input")
-    return FRFCurve(label, frd.omega / (2.0 * np.pi), frd.frdata[i, j, :])
-
-
-def curve_from_system(sys: control.LTI, freq_hz, label: str, output=0, input=0) -> FRFCurve:
-    """:class:`FRFCurve` of a python-control LTI system evaluated at ``freq_hz`` (Hz)."""
-    if not isinstance(sys, control.LTI):
-        raise ValueError(f"sys must be a python-control LTI system, got {type(sys).__name__}")
-    f = np.asarray(freq_hz, dtype=float)
-    if f.ndim != 1 or f.size == 0 or not np.all(np.isfinite(f)) or np.any(f <= 0) or np.any(np.diff(f) <= 0):
-        raise ValueError("freq_hz must be a non-empty, finite, positive, strictly increasing 1-D array")
-    i = _signal_index(sys.output_labels, output, "output")
-    j = _signal_index(sys.input_labels, input, "input")
-    resp = control.frequency_response(sys, 2.0 * np.pi * f, squeeze=False)
-    return FRFCurve(label, f, resp.frdata[i, j, :])
 
 
 def _signal_index(labels: Sequence[str], key, kind: str) -> int:
@@ -368,7 +410,15 @@ def _estimate_periodic(t, u, y, dt, stimulus, discard_cycles, max_freq_hz, label
     amp_u = 2.0 * np.abs(np.mean(uc, axis=0)) / spc
     h, coh = _combine(uc, yc)
     method = "prts-cycle-average" if isinstance(stimulus, PRTS) else "multisine-cycle-average"
-    return FRFCurve(label, k / stimulus.period_s, h, coh, amp_u, uc.shape[0], method)
+    return FRFCurve.from_arrays(
+        label,
+        k / stimulus.period_s,
+        h,
+        coherence=coh,
+        input_amplitude=amp_u,
+        n_averages=uc.shape[0],
+        method=method,
+    )
 
 
 def _estimate_sine_sequence(t, u, y, dt, stimulus: SineSequence, max_freq_hz, label) -> FRFCurve:
@@ -406,7 +456,15 @@ def _estimate_sine_sequence(t, u, y, dt, stimulus: SineSequence, max_freq_hz, la
         raise ValueError(f"no segment frequency at or below max_freq_hz={max_freq_hz!r}")
     rows.sort(key=lambda r: r[0])
     f, h, coh, amp = (np.array(c) for c in zip(*rows, strict=True))
-    return FRFCurve(label, f, h, coh, amp, stimulus.analysis_periods, "sine-sequence-fit")
+    return FRFCurve.from_arrays(
+        label,
+        f,
+        h,
+        coherence=coh,
+        input_amplitude=amp,
+        n_averages=stimulus.analysis_periods,
+        method="sine-sequence-fit",
+    )
 
 
 def estimate_frequency_response(
@@ -557,22 +615,46 @@ def estimate_band_frequency_response(
             radius = math.nan
         rows.append((np.mean(band) / stimulus.period_s, gxy / gxx, coherence, np.mean(amp_k[j]), radius))
     f, h, coh, amp, radius = (np.array(c) for c in zip(*rows, strict=True))
-    return FRFCurve(label, f, h, coh, amp, n_cycles, "prts-peterka-bands", radius)
+    return FRFCurve.from_arrays(
+        label,
+        f,
+        h,
+        coherence=coh,
+        input_amplitude=amp,
+        n_averages=n_cycles,
+        method="prts-peterka-bands",
+        confidence_radius=radius,
+    )
 
 
-def band_curve(stimulus: PRTS, response, label: str) -> FRFCurve:
+def band_curve(stimulus: PRTS, model, label: str, output=0, input=0) -> FRFCurve:
     """A model's response averaged over each of Peterka's bands as the estimator averages the data.
 
-    ``response(freq_hz) -> complex array`` evaluates the model at the band's odd harmonics; each band's
-    value is their mean weighted by the PRTS's input power ``|U_k|^2`` (a flat velocity spectrum held over
-    the states: ``sinc^2(f dt) / f^2``), which is what ``G_xy / G_xx`` of a noise-free linear response gives.
+    ``model`` is a python-control system, or a function ``freq_hz -> control.FrequencyResponseData`` (for
+    responses with an exact delay), evaluated at the bands' odd harmonics; ``output`` and ``input`` pick
+    its pair as in :meth:`FRFCurve.from_frd`. Each band's value is the mean of the harmonics' responses
+    weighted by the PRTS's input power ``|U_k|^2`` (a flat velocity spectrum held over the states:
+    ``sinc^2(f dt) / f^2``), which is what ``G_xy / G_xx`` of a noise-free linear response gives.
     """
     bands = peterka_bands(stimulus)
     harmonics = np.unique(np.concatenate(bands))
     f = harmonics / stimulus.period_s
-    h = np.asarray(response(f), dtype=complex)
-    if h.shape != f.shape:
-        raise ValueError(f"response returned shape {h.shape} for {f.size} frequencies")
+    if isinstance(model, control.LTI) and not isinstance(model, control.FrequencyResponseData):
+        at_harmonics = FRFCurve.from_system(label, model, f, output, input)
+    elif callable(model):
+        at_harmonics = FRFCurve.from_frd(label, model(f), output, input)
+        got = at_harmonics.freq_hz
+        if got.shape != f.shape or not np.allclose(got, f, rtol=1e-9, atol=0.0):
+            raise ValueError(
+                f"model returned a response at {got.size} frequencies ({got[0]:g}..{got[-1]:g} Hz), not at"
+                f" the {f.size} harmonics asked for ({f[0]:g}..{f[-1]:g} Hz)"
+            )
+    else:
+        raise ValueError(
+            "model must be a python-control system or a function freq_hz -> control.FrequencyResponseData,"
+            f" got {type(model).__name__}"
+        )
+    h = at_harmonics.response
     power = dict(zip(harmonics.tolist(), np.sinc(f * stimulus.state_duration_s) ** 2 / f**2, strict=True))
     value = dict(zip(harmonics.tolist(), h, strict=True))
     rows = []
@@ -582,7 +664,7 @@ def band_curve(stimulus: PRTS, response, label: str) -> FRFCurve:
             (np.mean(band) / stimulus.period_s, np.sum(w * [value[int(k)] for k in band]) / np.sum(w))
         )
     freq, resp = (np.array(c) for c in zip(*rows, strict=True))
-    return FRFCurve(label, freq, resp, method="model-band-average")
+    return FRFCurve.from_arrays(label, freq, resp, method="model-band-average")
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -615,8 +697,9 @@ def _ratio(curve: FRFCurve, reference: FRFCurve, band_hz) -> np.ndarray:
             f"curves {curve.label!r} and {reference.label!r} are on different frequencies; evaluate the"
             " reference at curve.freq_hz"
         )
-    mask = _band_mask(curve.freq_hz, band_hz)
-    return curve.response[mask] / reference.response[mask]
+    # the reference on the curve's frequencies (equal within 1e-9, checked above) for python-control's ratio
+    ratio = curve.frd / control.frd(reference.response, curve.omega)
+    return ratio.frdata[0, 0][_band_mask(curve.freq_hz, band_hz)]
 
 
 def rms_log_gain_error_db(curve: FRFCurve, reference: FRFCurve, band_hz=None) -> float:

@@ -191,9 +191,9 @@ def fit_independent_channel(
         def response(f):
             if "diagram" not in exact:  # the fixed part of the diagram, wired once per fit
                 exact["diagram"] = ExactResponse(model, f)
-            return closed_loop_response(exact["diagram"](model)).frdata[0, 0]
+            return closed_loop_response(exact["diagram"](model))
 
-        return band_curve(stimulus, response, "fit").response[use]
+        return band_curve(stimulus, response, "fit", output="body_angle").response[use]
 
     def residuals(x) -> np.ndarray:
         e = weight * (curve(x) - data)
@@ -244,6 +244,6 @@ def fit_independent_channel(
         rms_relative_error=rms,
         bands_fitted=int(np.count_nonzero(use)),
         stable=stable,
-        curve=FRFCurve(f"{frf.label}_icfit", frf.freq_hz[use], fitted, method="icfit"),
+        curve=FRFCurve(f"{frf.label}_icfit", control.frd(fitted, frf.omega[use]), method="icfit"),
         starts=records,
     )

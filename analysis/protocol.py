@@ -59,10 +59,11 @@ class ConditionResult:
         if self.frf is None or self.linear is None:
             return {"checked_bands": 0, "failed_bands": [], "holds": None}
         checked, failed = [], []
+        ratios = (self.linear.frd / self.frf.frd).frdata[0, 0]
         for k, f in enumerate(self.frf.freq_hz):
             if not self.frf.coherence[k] >= VALIDATION_COHERENCE:
                 continue
-            ratio = self.linear.response[k] / self.frf.response[k]
+            ratio = ratios[k]
             gain_db, phase_deg = 20 * math.log10(abs(ratio)), math.degrees(np.angle(ratio))
             checked.append(float(f))
             if abs(gain_db) > VALIDATION_GAIN_DB or abs(phase_deg) > VALIDATION_PHASE_DEG:
@@ -174,9 +175,7 @@ def _run_group(driven_fmu, experiment, free_parameters, group, cycles, with_quie
             body = np.radians(trajectories.data["body_angle_deg"][i, :-1])
             frf = estimate_band_frequency_response(t, st.position(t), body, st, label=condition.label)
             orbit = OrbitLinearization(loop, trajectories, i, platform[i], period, free[i])
-            linear = band_curve(
-                st, lambda f, o=orbit: o.frequency_response(f).frdata[0, 0], f"{condition.label}_linear"
-            )
+            linear = band_curve(st, orbit.frequency_response, f"{condition.label}_linear")
             analysed = trajectories.time_s >= period
             out[condition] = ConditionResult(
                 condition,

@@ -45,7 +45,7 @@ from pipeline.rundir import OutputFolder, check_output_path
 from pipeline.sns.balance import STUDY_HILTS, STUDY_PSO
 
 from .bode import Envelope, bode_figure, save_figure
-from .frequency import FRFCurve, curve_from_frd, loop_margins, rms_log_gain_error_db, rms_phase_error_deg
+from .frequency import FRFCurve, loop_margins, rms_log_gain_error_db, rms_phase_error_deg
 from .human import SOURCE, compare_with_human, load_human_frfs, matching_condition
 from .icfit import PARAMETERS, fit_independent_channel, normalized_parameters
 from .linearize import NoOperatingPoint, linearize
@@ -122,8 +122,7 @@ def _errors(curve: FRFCurve, reference: FRFCurve) -> dict:
     entry = {"bands_used": int(np.count_nonzero(keep)), "bands_dropped": int(np.count_nonzero(~keep))}
     if not keep.any():
         return entry | {"rms_gain_error_db": None, "rms_phase_error_deg": None}
-    part = FRFCurve(curve.label, curve.freq_hz[keep], curve.response[keep])
-    ref = FRFCurve(reference.label, reference.freq_hz[keep], reference.response[keep])
+    part, ref = curve.select(keep), reference.select(keep)
     return entry | {
         "rms_gain_error_db": rms_log_gain_error_db(part, ref),
         "rms_phase_error_deg": rms_phase_error_deg(part, ref),
@@ -131,7 +130,9 @@ def _errors(curve: FRFCurve, reference: FRFCurve) -> dict:
 
 
 def _human_curve(human) -> FRFCurve:
-    return FRFCurve(human.key, human.freq_hz, human.gain_mean * np.exp(1j * np.radians(human.phase_mean_deg)))
+    return FRFCurve.from_arrays(
+        human.key, human.freq_hz, human.gain_mean * np.exp(1j * np.radians(human.phase_mean_deg))
+    )
 
 
 def run_frequency(
@@ -199,7 +200,7 @@ def _run(fmu_path, experiment, params_path, out: Path, protocol, study_values, s
         label = c.condition.label
         fits[label] = fit_independent_channel(c.frf, stimulus_of(c.condition), body)
         errors[label] = {
-            key: _errors(c.frf, curve_from_frd(closed_loop_frequency_response(m, c.frf.freq_hz), key, 0, 0))
+            key: _errors(c.frf, FRFCurve.from_frd(key, closed_loop_frequency_response(m, c.frf.freq_hz)))
             for key, m in models.items()
         } | {"linear_prediction": _errors(c.frf, c.linear)}
         match = matching_condition(human, c.condition.amplitude_deg)
@@ -348,8 +349,7 @@ def _write_frf_csv(path: Path, conditions: list[ConditionResult], fits: dict) ->
 def _figures(conditions, models, human, fits) -> dict:
     """bode_human: the 80-state conditions inside the human bands; bode_amplitudes: the amplitude series."""
     dense = {
-        key: curve_from_frd(closed_loop_frequency_response(m, DENSE_HZ), key, 0, 0)
-        for key, m in models.items()
+        key: FRFCurve.from_frd(key, closed_loop_frequency_response(m, DENSE_HZ)) for key, m in models.items()
     }
     names = {key: _model_label(key, m) for key, m in models.items()}
     model_styles = {

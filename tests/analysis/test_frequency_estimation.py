@@ -7,8 +7,6 @@ import pytest
 from analysis.frequency import (
     FRFCurve,
     band_curve,
-    curve_from_frd,
-    curve_from_system,
     estimate_band_frequency_response,
     estimate_frequency_response,
     peterka_bands,
@@ -78,7 +76,7 @@ def test_prts_estimate_recovers_peterka_closed_loop():
     exact = closed_loop_frequency_response(model, st.excited_freq_hz(2.25))
     for k, name in enumerate(OUTPUT_NAMES[:2]):
         est = estimate_frequency_response(t, u, y[k], st, max_freq_hz=2.25, label=name)
-        ref = curve_from_frd(exact, "peterka", output=name)
+        ref = FRFCurve.from_frd("peterka", exact, output=name)
         assert rms_log_gain_error_db(est, ref) < 0.01
         assert rms_phase_error_deg(est, ref) < 0.05
         assert np.max(np.abs(est.response / ref.response - 1.0)) < 5e-3
@@ -105,7 +103,7 @@ def test_band_estimate_recovers_a_known_system_within_one_percent(states):
     ratio = est.response / np.array(expected)
     assert np.max(np.abs(ratio - 1.0)) < 0.01  # gain and phase (1 % of a radian is 0.57 deg) together
     # the model side: band_curve averages a model over the bands with the PRTS's analytic input power
-    model = band_curve(st, second_order_exact, "known")
+    model = band_curve(st, lambda f: ct.frd(second_order_exact(f), 2 * np.pi * f), "known")
     np.testing.assert_allclose(model.freq_hz, est.freq_hz)
     assert np.max(np.abs(model.response / est.response - 1.0)) < 0.01
     np.testing.assert_allclose(est.freq_hz, [np.mean(b) / st.period_s for b in peterka_bands(st)])
@@ -170,7 +168,7 @@ def test_multisine_simulated_through_python_control():
     u = ms.position(t)
     y = simulate(SECOND_ORDER, t, u)
     est = estimate_frequency_response(t, u, y, ms)
-    ref = curve_from_system(SECOND_ORDER, est.freq_hz, "known")
+    ref = FRFCurve.from_system("known", SECOND_ORDER, est.freq_hz)
     # forced_response holds the input linear between samples: a smooth input is seen through a
     # triangle-hold, gain sinc^2(f dt), i.e. an error (pi f dt)^2/3 = 1.6e-3 at 2.2 Hz.
     expected_bias = np.sinc(est.freq_hz * DT) ** 2
@@ -229,10 +227,10 @@ def test_phase_is_unwrapped_across_large_delays():
 
 def test_phase_error_is_wrapped():
     f = np.array([0.1, 0.2])
-    a = FRFCurve("a", f, np.exp(1j * np.radians([179.0, -179.0])))
-    b = FRFCurve("b", f, np.exp(1j * np.radians([-179.0, 179.0])))
+    a = FRFCurve.from_arrays("a", f, np.exp(1j * np.radians([179.0, -179.0])))
+    b = FRFCurve.from_arrays("b", f, np.exp(1j * np.radians([-179.0, 179.0])))
     assert rms_phase_error_deg(a, b) == pytest.approx(2.0)
-    doubled = FRFCurve("c", f, 2.0 * a.response)
+    doubled = FRFCurve.from_arrays("c", f, 2.0 * a.response)
     assert rms_log_gain_error_db(doubled, a) == pytest.approx(20 * np.log10(2.0))
 
 

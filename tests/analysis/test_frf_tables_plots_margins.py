@@ -11,8 +11,6 @@ from matplotlib.figure import Figure
 from analysis.bode import bode_figure, save_figure
 from analysis.frequency import (
     FRFCurve,
-    curve_from_frd,
-    curve_from_system,
     frf_table,
     loop_margins,
     rms_log_gain_error_db,
@@ -26,12 +24,14 @@ F = np.geomspace(0.02, 2.2, 12)
 
 def first_order(label, tc=0.2, gain=1.0, coherence=None):
     h = gain / (1 + 2j * np.pi * F * tc)
-    return FRFCurve(label, F, h, coherence=coherence)
+    return FRFCurve.from_arrays(label, F, h, coherence=coherence)
 
 
 def test_rms_errors_over_a_band():
     ref = first_order("ref")
-    other = FRFCurve("other", F, ref.response * np.where(F < 0.5, 2.0, 1.0) * np.exp(1j * np.radians(10.0)))
+    other = FRFCurve.from_arrays(
+        "other", F, ref.response * np.where(F < 0.5, 2.0, 1.0) * np.exp(1j * np.radians(10.0))
+    )
     assert rms_log_gain_error_db(other, ref, band_hz=(0.01, 0.45)) == pytest.approx(20 * math.log10(2))
     assert rms_log_gain_error_db(other, ref, band_hz=(0.6, 3.0)) == pytest.approx(0.0, abs=1e-12)
     n_low = np.sum(F < 0.5)
@@ -41,7 +41,7 @@ def test_rms_errors_over_a_band():
     with pytest.raises(ValueError, match="no frequency in band"):
         rms_phase_error_deg(other, ref, band_hz=(5.0, 6.0))
     with pytest.raises(ValueError, match="different frequencies"):
-        rms_phase_error_deg(FRFCurve("x", F * 1.01, ref.response), ref)
+        rms_phase_error_deg(FRFCurve.from_arrays("x", F * 1.01, ref.response), ref)
 
 
 def test_unwrap_anchor():
@@ -53,21 +53,21 @@ def test_unwrap_anchor():
 def test_phase_relative_to_a_reference_keeps_noisy_points_on_its_branch():
     dense = np.geomspace(0.01, 3.0, 400)
     tau = 0.5
-    model = FRFCurve("model", dense, np.exp(-2j * np.pi * dense * tau))
+    model = FRFCurve.from_arrays("model", dense, np.exp(-2j * np.pi * dense * tau))
     rng = np.random.default_rng(7)
     true = np.exp(-2j * np.pi * F * tau)
     jitter = np.where(np.arange(F.size) % 2 == 0, 170.0, -170.0)  # large phase noise at every point
-    noisy = FRFCurve(
+    noisy = FRFCurve.from_arrays(
         "emp", F, true * np.exp(1j * np.radians(jitter)) * (1 + 0.1 * rng.standard_normal(F.size))
     )
     expected = -360.0 * F * tau + jitter
     np.testing.assert_allclose(noisy.phase_deg_relative_to(model), expected, atol=1e-6)
     # Plain unwrapping of the same points slips by whole turns.
     assert np.max(np.abs(noisy.phase_deg - expected)) > 300.0
-    header, rows = frf_table([FRFCurve("m", F, true), noisy], phase_reference="m")
+    header, rows = frf_table([FRFCurve.from_arrays("m", F, true), noisy], phase_reference="m")
     np.testing.assert_allclose([r[4] for r in rows], expected, atol=1e-6)
     with pytest.raises(ValueError, match="outside the reference"):
-        FRFCurve("wide", [0.001, 0.1], [1.0, 1.0]).phase_deg_relative_to(model)
+        FRFCurve.from_arrays("wide", [0.001, 0.1], [1.0, 1.0]).phase_deg_relative_to(model)
     with pytest.raises(ValueError, match="phase_reference"):
         frf_table([noisy], phase_reference="nope")
     fig = bode_figure([model, noisy], phase_reference="model")
@@ -76,11 +76,11 @@ def test_phase_relative_to_a_reference_keeps_noisy_points_on_its_branch():
 
 def test_curve_validation():
     with pytest.raises(ValueError, match="strictly increasing"):
-        FRFCurve("a", [0.2, 0.1], [1.0, 1.0])
+        FRFCurve.from_arrays("a", [0.2, 0.1], [1.0, 1.0])
     with pytest.raises(ValueError, match="label"):
-        FRFCurve("has space", [0.1], [1.0])
+        FRFCurve.from_arrays("has space", [0.1], [1.0])
     with pytest.raises(ValueError, match="non-finite"):
-        FRFCurve("a", [0.1], [np.nan])
+        FRFCurve.from_arrays("a", [0.1], [np.nan])
     band = first_order("a", coherence=np.linspace(0.5, 1.0, F.size)).in_band((0.1, 1.0))
     assert (
         band.freq_hz.min() >= 0.1 and band.freq_hz.max() <= 1.0 and band.coherence.shape == band.freq_hz.shape
@@ -89,12 +89,38 @@ def test_curve_validation():
 
 def test_curves_from_python_control_objects():
     sys = ct.tf([1.0], [0.2, 1.0])
-    c = curve_from_system(sys, F, "lp")
+    c = FRFCurve.from_system("lp", sys, F)
     np.testing.assert_allclose(c.response, 1 / (1 + 0.2j * 2 * np.pi * F), rtol=1e-12)
     frd = ct.frd(np.stack([c.response, 2 * c.response])[:, None, :], 2 * np.pi * F, outputs=["a", "b"])
-    np.testing.assert_allclose(curve_from_frd(frd, "b", output="b").response, 2 * c.response)
+    np.testing.assert_allclose(FRFCurve.from_frd("b", frd, output="b").response, 2 * c.response)
     with pytest.raises(ValueError, match="unknown output"):
-        curve_from_frd(frd, "z", output="z")
+        FRFCurve.from_frd("z", frd, output="z")
+
+
+def test_the_response_is_python_controls_frd_and_a_model_curve_is_the_tf_at_j_omega():
+    """The curve's response is a SISO FrequencyResponseData; one built from a tf is that tf at s = j omega
+    (the closed form of a resonant second-order low-pass, not python-control's evaluation)."""
+    wn, zeta = 2 * np.pi * 0.7, 0.3
+    sys = ct.tf([wn**2], [1.0, 2 * zeta * wn, wn**2])
+    c = FRFCurve.from_system("resonant", sys, F)
+    assert isinstance(c.frd, ct.FrequencyResponseData) and c.frd.issiso()
+    np.testing.assert_array_equal(c.omega, c.frd.omega)
+    np.testing.assert_allclose(c.omega, 2 * np.pi * F, rtol=1e-15)
+    np.testing.assert_allclose(c.freq_hz, F, rtol=1e-15)
+    s = 2j * np.pi * F
+    np.testing.assert_allclose(c.response, wn**2 / (s**2 + 2 * zeta * wn * s + wn**2), rtol=1e-12)
+    np.testing.assert_array_equal(c.response, c.frd.frdata[0, 0])
+    # an estimate keeps its statistics beside the same kind of object, and a sub-band keeps both
+    est = FRFCurve.from_arrays("est", F, c.response, coherence=np.linspace(0.5, 1.0, F.size), n_averages=3)
+    assert isinstance(est.frd, ct.FrequencyResponseData) and est.method == "model"
+    part = est.select(F > 0.5)
+    np.testing.assert_array_equal(part.omega, est.omega[F > 0.5])
+    np.testing.assert_array_equal(part.coherence, est.coherence[F > 0.5])
+    assert part.n_averages == 3
+    with pytest.raises(ValueError, match="SISO continuous-time"):
+        FRFCurve("mimo", ct.frd(np.ones((2, 1, F.size)), 2 * np.pi * F))
+    with pytest.raises(ValueError, match="use from_frd"):
+        FRFCurve.from_system("frd", c.frd, F)
 
 
 def test_table_and_csv(tmp_path):
@@ -122,7 +148,7 @@ def test_table_and_csv(tmp_path):
     with pytest.raises(ValueError, match="distinct"):
         frf_table([a, a])
     with pytest.raises(ValueError, match="not on the frequencies"):
-        frf_table([a, FRFCurve("c", F * 1.1, a.response)])
+        frf_table([a, FRFCurve.from_arrays("c", F * 1.1, a.response)])
 
 
 def test_bode_figure_overlays_curves_and_saves(tmp_path):

@@ -28,20 +28,22 @@ def test_the_table_holds_the_four_conditions_of_the_source():
 def test_inside_and_outside_the_band():
     human = load_human_frfs()["ec_hip_1deg"]
     mean = human.gain_mean * np.exp(1j * np.radians(human.phase_mean_deg))
-    inside = compare_with_human(FRFCurve("mean", human.freq_hz, mean), human)
+    inside = compare_with_human(FRFCurve.from_arrays("mean", human.freq_hz, mean), human)
     assert inside["both_inside"] == inside["n_bands"] == 11
     # one turn of phase away is the same response
-    turned = compare_with_human(FRFCurve("turned", human.freq_hz, mean * np.exp(2j * np.pi)), human)
+    turned = compare_with_human(
+        FRFCurve.from_arrays("turned", human.freq_hz, mean * np.exp(2j * np.pi)), human
+    )
     assert turned["phase_inside"] == 11
     # three SD above the mean gain is outside; 10 deg beyond 2 SD of phase is outside
     high = (human.gain_mean + 3 * human.gain_sd) * np.exp(1j * np.radians(human.phase_mean_deg))
-    assert compare_with_human(FRFCurve("high", human.freq_hz, high), human)["gain_inside"] == 0
+    assert compare_with_human(FRFCurve.from_arrays("high", human.freq_hz, high), human)["gain_inside"] == 0
     late = human.gain_mean * np.exp(1j * np.radians(human.phase_mean_deg - 2 * human.phase_sd_deg - 10))
-    result = compare_with_human(FRFCurve("late", human.freq_hz, late), human)
+    result = compare_with_human(FRFCurve.from_arrays("late", human.freq_hz, late), human)
     outside = [b for b in result["bands"] if not b["phase_inside"]]
     assert len(outside) == sum(2 * human.phase_sd_deg + 10 < 180)  # wrapped: beyond 180 deg it comes back
     with pytest.raises(ValueError, match="not on the human data's frequencies"):
-        compare_with_human(FRFCurve("other", human.freq_hz * 1.1, mean), human)
+        compare_with_human(FRFCurve.from_arrays("other", human.freq_hz * 1.1, mean), human)
 
 
 def test_a_malformed_table_is_refused(tmp_path):

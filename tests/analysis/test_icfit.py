@@ -67,8 +67,8 @@ def test_fit_recovers_another_subject_from_exact_band_data():
     truth = PeterkaModel(BLOCK, ControllerParameters(**values))
     assert np.max(ct.poles(closed_loop_system(truth)).real) < 0  # a subject who stands
     st = PRTS(np.radians(1.0), 80)
-    data = band_curve(st, lambda f: closed_loop_frequency_response(truth, f).frdata[0, 0], "data")
-    frf = FRFCurve("data", data.freq_hz, data.response, coherence=np.ones(data.freq_hz.size))
+    data = band_curve(st, lambda f: closed_loop_frequency_response(truth, f), "data")
+    frf = FRFCurve.from_arrays("data", data.freq_hz, data.response, coherence=np.ones(data.freq_hz.size))
     fit = fit_independent_channel(frf, st, BLOCK)
     assert_recovered(fit, truth)
     assert fit.to_record()["parameters"]["K_P"]["bounds_normalized"] == [1.0, 4.0]
@@ -77,9 +77,9 @@ def test_fit_recovers_another_subject_from_exact_band_data():
 def test_noise_widens_the_confidence_intervals():
     truth = scaled_peterka_model(BLOCK)
     st = PRTS(np.radians(1.0), 80)
-    clean = band_curve(st, lambda f: closed_loop_frequency_response(truth, f).frdata[0, 0], "clean")
+    clean = band_curve(st, lambda f: closed_loop_frequency_response(truth, f), "clean")
     noise = 1 + 0.05 * np.random.default_rng(3).standard_normal(clean.response.size)
-    noisy = FRFCurve(
+    noisy = FRFCurve.from_arrays(
         "noisy", clean.freq_hz, clean.response * noise, coherence=np.full(clean.freq_hz.size, 0.9)
     )
     fit = fit_independent_channel(noisy, st, BLOCK)
@@ -94,6 +94,6 @@ def test_fit_refuses_curves_it_cannot_fit():
     st = PRTS(np.radians(1.0), 80)
     f = np.array([0.05, 0.15, 0.3])
     with pytest.raises(ValueError, match="no coherence"):
-        fit_independent_channel(FRFCurve("model", f, np.ones(3)), st, BLOCK)
+        fit_independent_channel(FRFCurve.from_arrays("model", f, np.ones(3)), st, BLOCK)
     with pytest.raises(ValueError, match="too few residuals"):
-        fit_independent_channel(FRFCurve("short", f, np.ones(3), coherence=np.ones(3)), st, BLOCK)
+        fit_independent_channel(FRFCurve.from_arrays("short", f, np.ones(3), coherence=np.ones(3)), st, BLOCK)

@@ -144,9 +144,7 @@ def test_upright_linearization_predicts_the_small_amplitude_response(biased, bia
     _, lin = biased
     small = biased_protocol.conditions[0]
     assert small.condition.amplitude_deg == 0.05 and small.failure is None
-    upright = band_curve(
-        stimulus_of(small.condition), lambda f: lin.frequency_response(f).frdata[0, 0], "upright"
-    )
+    upright = band_curve(stimulus_of(small.condition), lin.frequency_response, "upright")
     ratio = upright.response / small.frf.response
     assert np.all(np.abs(20 * np.log10(np.abs(ratio))) < 1.0), 20 * np.log10(np.abs(ratio))
     assert np.all(np.abs(np.degrees(np.angle(ratio))) < 3.0), np.degrees(np.angle(ratio))
