@@ -191,15 +191,16 @@ def _epoch_seconds(evaluator, X) -> float:
 
 
 def swarm_seconds(
-    fmu_path: Path, workers: int, n_particles: int, duration_s: float, backend: str, **steps
+    fmu_path: Path, workers: int, n_particles: int, duration_s: float, backend: str, repeats: int = 1, **steps
 ) -> float:
+    """Wall time of one epoch of the swarm (the fastest of `repeats`, after a warm-up epoch)."""
     from pipeline.optimize.swarm_evaluator import SwarmEvaluator
 
     x = _experiment(duration_s, **steps)
     X = _swarm(fmu_path, x, n_particles)
     with SwarmEvaluator(fmu_path, x, workers, backend) as evaluator:
         evaluator(X)  # warm-up (worker start-up, compilation)
-        return _epoch_seconds(evaluator, X)
+        return min(_epoch_seconds(evaluator, X) for _ in range(repeats))
 
 
 def dask_overhead(fmu_path: Path, workers: int, n_particles: int, duration_s: float, repeats: int, **steps):
@@ -352,11 +353,13 @@ def run(args: argparse.Namespace) -> int:
     results["step_accuracy"] = step_accuracy(fmu)
     results["reset"] = reset_cost(fmu, 10, **search)
 
-    one = swarm_seconds(fmu, 1, 40, 5.0, "compiled", **search)
-    two = swarm_seconds(fmu, 2, 40, 5.0, "compiled", **search)
+    # the paper's epoch (20 particles, 60 s trials, about 0.4 s of work): a smaller one times the pool's
+    # start of each batch rather than its scaling
+    one = swarm_seconds(fmu, 1, 20, 60.0, "compiled", repeats=3, **search)
+    two = swarm_seconds(fmu, 2, 20, 60.0, "compiled", repeats=3, **search)
     results["workers"] = {
-        "particles": 40,
-        "trial_s": 5.0,
+        "particles": 20,
+        "trial_s": 60.0,
         "one_worker_s": one,
         "two_workers_s": two,
         "speedup": one / two,
@@ -426,7 +429,7 @@ def run(args: argparse.Namespace) -> int:
     )
     w = results["workers"]
     print(
-        f"swarm of 40 (5 s trials): 1 worker {w['one_worker_s']:.2f} s, "
+        f"swarm of {w['particles']} ({w['trial_s']:g} s trials): 1 worker {w['one_worker_s']:.2f} s, "
         f"2 workers {w['two_workers_s']:.2f} s, speed-up {w['speedup']:.2f}"
     )
     d = results["dask_overhead"]
