@@ -27,12 +27,19 @@ import cma
 import numpy as np
 
 from pipeline.files import atomic_write_bytes
-from pipeline.pso.checkpoint import CheckpointError, CheckpointMismatchError, decode_envelope, encode_envelope
+from pipeline.pso.checkpoint import (
+    CheckpointError,
+    CheckpointMismatchError,
+    check_resumable,
+    decode_envelope,
+    encode_envelope,
+    prepare_fresh,
+)
 from pipeline.pso.config import _require_int, _require_real, fingerprint, identity_differences
 from pipeline.pso.evaluate import PenalizedCosts
 from pipeline.pso.problem import Problem
 from pipeline.pso.progress import ProgressUpdate, resolve_progress
-from pipeline.pso.result import HISTORY_COLUMNS, EpochRecord, write_history_csv
+from pipeline.pso.result import EpochRecord, history_column, write_history_csv
 
 logger = logging.getLogger("pipeline.cmaes")
 
@@ -202,11 +209,7 @@ class CMAESResult:
 
     def history_array(self, column):
         """One history column as an array (as :meth:`pipeline.pso.PSOResult.history_array`)."""
-        if column == "best_position":
-            return np.array([r.best_position for r in self.history])
-        if column not in HISTORY_COLUMNS:
-            raise ValueError(f"unknown history column {column!r}; expected one of {HISTORY_COLUMNS}")
-        return np.array([getattr(r, column) for r in self.history])
+        return history_column(self.history, column)
 
     def to_dict(self):
         return {
@@ -408,10 +411,7 @@ def minimize(evaluate, problem, config=None, *, checkpoint=None, resume=False, p
     strategy = _Strategy(problem, config, evaluate)
     started = time.perf_counter()
     if resume:
-        if path is None:
-            raise ValueError("resume=True needs the checkpoint path to resume from")
-        if not os.path.exists(path):
-            raise FileNotFoundError(f"cannot resume: checkpoint {path!r} does not exist")
+        check_resumable(path)
         result, rng_state = load_checkpoint(path)
         expected, found = run_identity(problem, config), run_identity(result.problem, result.config)
         if expected != found:
@@ -427,13 +427,7 @@ def minimize(evaluate, problem, config=None, *, checkpoint=None, resume=False, p
         strategy.replay(result, rng_state, f"checkpoint {path!r}")
         logger.info("CMA-ES resumed from %r after epoch %d of %d", path, strategy.epoch, config.n_epochs)
     else:
-        if path is not None and os.path.exists(path):
-            raise FileExistsError(
-                f"checkpoint {path!r} already exists: pass resume=True to continue that run, "
-                "or remove the file to start afresh"
-            )
-        if path is not None:
-            os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+        prepare_fresh(path)
         logger.info(
             "CMA-ES starting: population %d, %d parameters, %d epochs, fingerprint %s",
             config.population_for(problem.n_dims),

@@ -116,6 +116,26 @@ def decode_checkpoint(data, source="checkpoint"):
     return result, rng_state
 
 
+def check_resumable(path):
+    """The checkpoint a resumed run reads must be named and exist (PSO and CMA-ES alike)."""
+    if path is None:
+        raise ValueError("resume=True needs the checkpoint path to resume from")
+    if not os.path.exists(path):
+        raise FileNotFoundError(f"cannot resume: checkpoint {path!r} does not exist")
+
+
+def prepare_fresh(path):
+    """A fresh run never overwrites a checkpoint (it could be resumed instead); its folder is made."""
+    if path is None:
+        return
+    if os.path.exists(path):
+        raise FileExistsError(
+            f"checkpoint {path!r} already exists: pass resume=True to continue that run, "
+            "or remove the file to start afresh"
+        )
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+
+
 def load_checkpoint(path):
     """Read and verify a checkpoint file. Returns ``(result, rng_state)``.
 

@@ -92,6 +92,15 @@ def _frozen(array, shape, name):
     return array
 
 
+def history_column(history, column):
+    """One column of a run's epoch records as an array (``best_position``: one row per epoch)."""
+    if column == "best_position":
+        return np.array([r.best_position for r in history])
+    if column not in HISTORY_COLUMNS:
+        raise ValueError(f"unknown history column {column!r}; expected one of {HISTORY_COLUMNS}")
+    return np.array([getattr(r, column) for r in history])
+
+
 @dataclass(frozen=True, eq=False)
 class PSOResult:
     """A swarm after ``epochs_completed`` epochs: the result of :func:`minimize` and a checkpoint's body.
@@ -173,11 +182,7 @@ class PSOResult:
 
     def history_array(self, column):
         """One history column as an array, e.g. ``history_array("best_cost")``."""
-        if column == "best_position":
-            return np.array([r.best_position for r in self.history])
-        if column not in HISTORY_COLUMNS:
-            raise ValueError(f"unknown history column {column!r}; expected one of {HISTORY_COLUMNS}")
-        return np.array([getattr(r, column) for r in self.history])
+        return history_column(self.history, column)
 
     def to_dict(self):
         """JSON-serializable form (strict JSON: no NaN). Floats round-trip exactly."""

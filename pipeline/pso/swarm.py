@@ -6,7 +6,13 @@ import time
 
 import numpy as np
 
-from .checkpoint import CheckpointMismatchError, load_checkpoint, save_checkpoint
+from .checkpoint import (
+    CheckpointMismatchError,
+    check_resumable,
+    load_checkpoint,
+    prepare_fresh,
+    save_checkpoint,
+)
 from .config import STUDY_DECIMALS, PSOConfig, fingerprint, identity_differences, run_identity
 from .evaluate import PenalizedCosts
 from .problem import Problem
@@ -244,21 +250,12 @@ def minimize(
     started = time.perf_counter()
 
     if resume:
-        if path is None:
-            raise ValueError("resume=True needs the checkpoint path to resume from")
-        if not os.path.exists(path):
-            raise FileNotFoundError(f"cannot resume: checkpoint {path!r} does not exist")
+        check_resumable(path)
         result, rng_state = _load_for_resume(path, problem, config)
         swarm.restore(result, rng_state)
         logger.info("PSO resumed from %r after epoch %d of %d", path, swarm.epoch, config.n_epochs)
     else:
-        if path is not None and os.path.exists(path):
-            raise FileExistsError(
-                f"checkpoint {path!r} already exists: pass resume=True to continue that run, "
-                "or remove the file to start afresh"
-            )
-        if path is not None:
-            os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+        prepare_fresh(path)
         logger.info(
             "PSO (%s) starting: %d particles, %d parameters, %d epochs, fingerprint %s",
             config.variant,
