@@ -442,21 +442,8 @@ def minimize(evaluate, problem, config=None, *, checkpoint=None, resume=False, p
             save_checkpoint(path, strategy.snapshot(), strategy.rng.bit_generator.state)
         if report is not None:
             record = strategy.history[-1]
-            elapsed = time.perf_counter() - started
             done = record.epoch - first_epoch
-            eta = elapsed / done * (config.n_epochs - record.epoch) if done else None
-            report(
-                ProgressUpdate(
-                    record.epoch,
-                    config.n_epochs,
-                    record.best_cost,
-                    record.mean_cost,
-                    record.spread,
-                    record.n_penalized,
-                    elapsed,
-                    eta,
-                )
-            )
+            report(ProgressUpdate.after(record, config.n_epochs, time.perf_counter() - started, done))
 
     while strategy.epoch < config.n_epochs and not strategy.stop:
         strategy.advance()

@@ -1,6 +1,8 @@
 """Progress reporting: a callback interface, and the default report (pipeline.progress: a bar on a terminal,
 periodic log lines otherwise)."""
 
+from __future__ import annotations
+
 from dataclasses import dataclass
 
 from pipeline.progress import Progress
@@ -22,6 +24,22 @@ class ProgressUpdate:
     n_penalized: int
     elapsed_s: float
     eta_s: float | None
+
+    @classmethod
+    def after(cls, record, n_epochs: int, elapsed_s: float, epochs_timed: int) -> ProgressUpdate:
+        """The update after the epoch of ``record`` (an EpochRecord), ``epochs_timed`` epochs having run
+        in ``elapsed_s`` in this process."""
+        eta = elapsed_s / epochs_timed * (n_epochs - record.epoch) if epochs_timed else None
+        return cls(
+            record.epoch,
+            n_epochs,
+            record.best_cost,
+            record.mean_cost,
+            record.spread,
+            record.n_penalized,
+            elapsed_s,
+            eta,
+        )
 
 
 class EpochProgress:

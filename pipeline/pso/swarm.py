@@ -272,21 +272,8 @@ def minimize(
             save_checkpoint(path, swarm.snapshot(), swarm.rng.bit_generator.state)
         if report is not None:
             record = swarm.history[-1]
-            elapsed = time.perf_counter() - started
             done = record.epoch - first_epoch + (0 if resume else 1)
-            eta = elapsed / done * (config.n_epochs - record.epoch) if done else None
-            report(
-                ProgressUpdate(
-                    record.epoch,
-                    config.n_epochs,
-                    record.best_cost,
-                    record.mean_cost,
-                    record.spread,
-                    record.n_penalized,
-                    elapsed,
-                    eta,
-                )
-            )
+            report(ProgressUpdate.after(record, config.n_epochs, time.perf_counter() - started, done))
 
     if not resume:
         after_epoch()
