@@ -37,7 +37,7 @@ from pipeline.pso.checkpoint import (
 )
 from pipeline.pso.config import _require_int, _require_real, fingerprint, identity_differences
 from pipeline.pso.evaluate import PenalizedCosts
-from pipeline.pso.problem import Problem
+from pipeline.pso.problem import Problem, require_exact_keys, require_run_arguments
 from pipeline.pso.progress import ProgressUpdate, resolve_progress
 from pipeline.pso.result import EpochRecord, history_column, write_history_csv
 
@@ -229,11 +229,7 @@ class CMAESResult:
 
     @classmethod
     def from_dict(cls, data):
-        if not isinstance(data, dict) or set(data) != _RESULT_KEYS:
-            got = sorted(data) if isinstance(data, dict) else type(data).__name__
-            raise ValueError(
-                f"CMAESResult.from_dict expects exactly the keys {sorted(_RESULT_KEYS)}, got {got}"
-            )
+        require_exact_keys(data, _RESULT_KEYS, "CMAESResult.from_dict")
         result = cls(
             problem=Problem.from_dict(data["problem"]),
             config=CMAESConfig.from_dict(data["config"]),
@@ -400,12 +396,7 @@ def minimize(evaluate, problem, config=None, *, checkpoint=None, resume=False, p
     Returns a :class:`CMAESResult`.
     """
     config = CMAESConfig() if config is None else config
-    if not isinstance(problem, Problem):
-        raise ValueError(f"problem must be a pipeline.pso.Problem, got {type(problem).__name__}")
-    if not isinstance(config, CMAESConfig):
-        raise ValueError(f"config must be a pipeline.cmaes.CMAESConfig, got {type(config).__name__}")
-    if not callable(evaluate):
-        raise ValueError(f"evaluate must be callable, got {evaluate!r}")
+    require_run_arguments(problem, config, CMAESConfig, "pipeline.cmaes.CMAESConfig", evaluate)
     report = resolve_progress(progress)
     path = None if checkpoint is None else os.fspath(checkpoint)
     strategy = _Strategy(problem, config, evaluate)

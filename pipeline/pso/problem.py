@@ -208,10 +208,7 @@ class Problem:
     @classmethod
     def from_dict(cls, data):
         """Inverse of :meth:`to_dict`."""
-        keys = {"names", "seed", "lower", "upper", "fixed", "context"}
-        if not isinstance(data, dict) or set(data) != keys:
-            got = sorted(data) if isinstance(data, dict) else type(data).__name__
-            raise ValueError(f"Problem.from_dict expects exactly the keys {sorted(keys)}, got {got}")
+        require_exact_keys(data, {"names", "seed", "lower", "upper", "fixed", "context"}, "Problem.from_dict")
         return cls(data["seed"], data["lower"], data["upper"], data["names"], data["fixed"], data["context"])
 
 
@@ -345,3 +342,20 @@ def _log_subproblem(names, values, free, index, fixed, log_range, context):
     log_names = [f"log({name})" for name in free]
     problem = Problem(log_seed, log_seed + math.log(lo), log_seed + math.log(hi), log_names, fixed, context)
     return SubProblem(names, values, index, problem, log_scale=True)
+
+
+def require_exact_keys(data, keys, reader: str) -> None:
+    """A stored record (a dict from JSON) must have exactly ``keys``; ``reader`` names who reads it."""
+    if not isinstance(data, dict) or set(data) != keys:
+        got = sorted(data) if isinstance(data, dict) else type(data).__name__
+        raise ValueError(f"{reader} expects exactly the keys {sorted(keys)}, got {got}")
+
+
+def require_run_arguments(problem, config, config_type: type, config_name: str, evaluate) -> None:
+    """The arguments every optimizer's ``minimize`` takes: a Problem, its own settings, a cost function."""
+    if not isinstance(problem, Problem):
+        raise ValueError(f"problem must be a pipeline.pso.Problem, got {type(problem).__name__}")
+    if not isinstance(config, config_type):
+        raise ValueError(f"config must be a {config_name}, got {type(config).__name__}")
+    if not callable(evaluate):
+        raise ValueError(f"evaluate must be callable, got {evaluate!r}")

@@ -12,7 +12,7 @@ import numpy as np
 from pipeline.files import atomic_write_text
 
 from .config import PSOConfig, fingerprint, run_identity
-from .problem import Problem
+from .problem import Problem, require_exact_keys
 
 HISTORY_COLUMNS = ("epoch", "best_cost", "mean_cost", "spread", "n_penalized")
 """The scalar columns of the history CSV; the best position follows as one ``best:<name>`` column each."""
@@ -206,11 +206,7 @@ class PSOResult:
     @classmethod
     def from_dict(cls, data):
         """Inverse of :meth:`to_dict`. The stored fingerprint and best entry must match the content."""
-        if not isinstance(data, dict) or set(data) != _RESULT_KEYS:
-            got = sorted(data) if isinstance(data, dict) else type(data).__name__
-            raise ValueError(
-                f"PSOResult.from_dict expects exactly the keys {sorted(_RESULT_KEYS)}, got {got}"
-            )
+        require_exact_keys(data, _RESULT_KEYS, "PSOResult.from_dict")
         result = cls(
             problem=Problem.from_dict(data["problem"]),
             config=PSOConfig.from_dict(data["config"]),

@@ -15,7 +15,7 @@ from .checkpoint import (
 )
 from .config import STUDY_DECIMALS, PSOConfig, fingerprint, identity_differences, run_identity
 from .evaluate import PenalizedCosts
-from .problem import Problem
+from .problem import require_run_arguments
 from .progress import ProgressUpdate, resolve_progress
 from .result import EpochRecord, PSOResult
 
@@ -236,12 +236,7 @@ def minimize(
         The checkpoint is corrupted or truncated, or belongs to a different run.
     """
     config = PSOConfig() if config is None else config
-    if not isinstance(problem, Problem):
-        raise ValueError(f"problem must be a pipeline.pso.Problem, got {type(problem).__name__}")
-    if not isinstance(config, PSOConfig):
-        raise ValueError(f"config must be a pipeline.pso.PSOConfig, got {type(config).__name__}")
-    if not callable(evaluate):
-        raise ValueError(f"evaluate must be callable, got {evaluate!r}")
+    require_run_arguments(problem, config, PSOConfig, "pipeline.pso.PSOConfig", evaluate)
     if stop_when is not None and stop_when not in STOP_CRITERIA:
         raise ValueError(f"stop_when must be None or one of {STOP_CRITERIA}, got {stop_when!r}")
     report = resolve_progress(progress)
