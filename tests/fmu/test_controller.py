@@ -236,6 +236,14 @@ def test_a_model_exchange_instance_is_refused_with_the_reason(controllers):
     s.freeInstance()
 
 
+def _build_controller(params, plant_fmu, *options: str) -> subprocess.CompletedProcess:
+    """`python -m pipeline build-controller --params PARAMS --plant PLANT OPTIONS...`, output captured."""
+    command = [sys.executable, "-m", "pipeline", "build-controller", "--params", str(params)]
+    return subprocess.run(
+        [*command, "--plant", str(plant_fmu), *options], cwd=REPO, capture_output=True, text=True
+    )
+
+
 def test_build_controller_refuses_parameters_outside_the_fmu_ranges(tmp_path, plant_fmu):
     with ClosedLoop(plant_fmu, load_experiment("fsa")) as loop:
         names = loop.network.spec.free_parameter_names()
@@ -243,23 +251,7 @@ def test_build_controller_refuses_parameters_outside_the_fmu_ranges(tmp_path, pl
     values["Kd_exc.g_max"] = 5000.0
     params = tmp_path / "params.json"
     params.write_text(json.dumps(values))
-    result = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pipeline",
-            "build-controller",
-            "--params",
-            str(params),
-            "--plant",
-            str(plant_fmu),
-            "--out",
-            str(tmp_path / "out"),
-        ],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-    )
+    result = _build_controller(params, plant_fmu, "--out", str(tmp_path / "out"))
     assert result.returncode == 2
     # the file is refused as it is read, against the ranges the FMU declares too
     assert "Kd_exc.g_max = 5000.0 is outside its physiological range [0, 500] uS" in result.stderr
@@ -271,22 +263,7 @@ def test_a_params_file_gives_the_start_values_and_is_recorded(tmp_path, plant_fm
 
     params = tmp_path / "best_params.json"
     params.write_text(json.dumps(dict(STUDY_PSO)))
-    result = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pipeline",
-            "build-controller",
-            "--params",
-            str(params),
-            "--plant",
-            str(plant_fmu),
-        ]
-        + ["--fmi", "3", "--out", str(tmp_path)],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-    )
+    result = _build_controller(params, plant_fmu, "--fmi", "3", "--out", str(tmp_path))
     assert result.returncode == 0, result.stderr
     with LoadedFmu(tmp_path / "SNSController.fmu") as fmu:
         assert fmu.fmi_version == 3
