@@ -18,9 +18,7 @@ Figures are embedded (PNG as data URIs, the diagram as inline SVG), so the page 
 
 from __future__ import annotations
 
-import base64
 import csv
-import io
 import json
 import math
 import re
@@ -46,6 +44,7 @@ from pipeline.manifest import STEPS, folder, status  # noqa: E402
 
 from . import report_animation, report_optimizers, report_replication  # noqa: E402
 from .report_frequency import frequency_report  # noqa: E402
+from .report_images import figure_uri, png_file_uri  # noqa: E402
 
 #: the page's template and stylesheet (package data), apart from the code that gathers what they show
 TEMPLATES = Environment(
@@ -98,13 +97,6 @@ def _read_csv(path: Path) -> dict[str, np.ndarray]:
     return {name: data[:, i] for i, name in enumerate(header)}
 
 
-def _png(fig) -> str:
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=110)
-    plt.close(fig)
-    return "data:image/png;base64," + base64.b64encode(buffer.getvalue()).decode()
-
-
 def _convergence_figure(histories: dict[str, dict[str, np.ndarray]]):
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), layout="constrained")
     for ax, stage in zip(axes, ("tonic", "synapses"), strict=True):
@@ -153,10 +145,6 @@ def _readme_assumptions() -> list[Markup]:
         return []
     items = re.findall(r"^\d+\. (.*?)(?=^\d+\. |\Z)", match.group(1), re.S | re.M)
     return [Markup(re.sub(r"\*\*(.+?)\*\*", r"<b>\1</b>", str(escape(" ".join(i.split()))))) for i in items]
-
-
-def _png_file(path: Path) -> str:
-    return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode()
 
 
 def build_report(run_dir: Path, out_dir: Path, results_path: Path) -> dict:
@@ -289,14 +277,14 @@ def build_report(run_dir: Path, out_dir: Path, results_path: Path) -> dict:
         replication=report_replication.context(run_dir),
         animation=report_animation.context(run_dir, Path(fmu_input["path"])),
         optimizers=report_optimizers.context(run_dir),
-        fig3=_png(fig3),
-        fig4=[(RUNS[n], _png(fig)) for n, fig in fig4.items()],
+        fig3=figure_uri(fig3),
+        fig4=[(RUNS[n], figure_uri(fig)) for n, fig in fig4.items()],
         table1=table1,
         table2=table2,
         stages=stage_rows,
-        convergence=_png(_convergence_figure(histories)),
+        convergence=figure_uri(_convergence_figure(histories)),
         frequency={
-            "figures": [(title, _png_file(path)) for title, path in frequency.figures],
+            "figures": [(title, png_file_uri(path)) for title, path in frequency.figures],
             "findings": frequency.findings,
             "tables": frequency.tables,
         },

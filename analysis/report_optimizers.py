@@ -6,10 +6,10 @@ figures convergence.png, costs.png and parameters.png.
 
 from __future__ import annotations
 
-import base64
 import json
 from pathlib import Path
 
+from analysis.report_images import png_file_uri
 from pipeline.comparison.run import TABLE_HEADER, table_rows
 from pipeline.profile import OPTIMIZERS
 
@@ -28,9 +28,7 @@ def _read(run_dir: Path) -> dict:
 
 
 def _png(path: Path) -> str:
-    if not path.is_file():
-        raise ComparisonMissing(f"{path} is missing; run python -m pipeline compare-optimizers first")
-    return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode()
+    return png_file_uri(path, ComparisonMissing, "run python -m pipeline compare-optimizers first")
 
 
 def results(run_dir: Path) -> dict:

@@ -10,11 +10,11 @@ It reads what `python -m pipeline replicate` and `python -m pipeline screen` wro
 
 from __future__ import annotations
 
-import base64
 import json
 import math
 from pathlib import Path
 
+from analysis.report_images import png_file_uri
 from pipeline.cosim.readings import UNKNOWN_BY_NAME
 from pipeline.replication.cli import SENSITIVITY_COLUMNS
 
@@ -30,9 +30,7 @@ def _read(path: Path) -> dict:
 
 
 def _png(path: Path) -> str:
-    if not path.is_file():
-        raise ReplicationMissing(f"{path} is missing; run python -m pipeline replicate first")
-    return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode()
+    return png_file_uri(path, ReplicationMissing, "run python -m pipeline replicate first")
 
 
 def _fmt(value, pattern="{:.3g}") -> str:
