@@ -21,7 +21,9 @@ from pipeline.pso import load_checkpoint
 from tests.common import short_experiment, without_timing
 
 REPO = Path(__file__).resolve().parents[2]
-PARTICLES, EPOCHS = 4, 40
+# Each interrupted start uses up the epoch it waits for plus up to 0.1 s of epochs (about 25 ms each on the
+# compiled path): at most about 5 of the 2 x EPOCHS, so 20 tries leave the run far from its end.
+PARTICLES, EPOCHS = 4, 200
 TRIES = 20
 GRACE_S = 2.0  # the promise: the command has exited this long after the signal
 SEED = 20261215  # the moments of the interruptions are random, the same on every run of the test
