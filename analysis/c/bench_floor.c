@@ -5,10 +5,10 @@
  *
  * Per communication step: every run's plant advances one step of h, then every run's SNS advances with the
  * outputs from the step's start (the compiled path's scheme). Two plant variants:
- *   FLOOR_BARE        the integration formula's own arithmetic only: one Rosenbrock-W step of h (two
- *                     right-hand sides, the Jacobian and W factored once, two solves: the FMU's integrator
- *                     evaluates the Jacobian at the start of every communication step) and the outputs at
- *                     its end;
+ *   FLOOR_BARE        the integration formula's own arithmetic only: one Rosenbrock-W step of h (the
+ *                     right-hand side with the Jacobian at the start and once more at the midpoint, W
+ *                     factored once, two solves: the FMU's integrator evaluates the Jacobian at the start
+ *                     of every communication step) and the outputs at its end;
  *   FLOOR_INTEGRATOR  the FMU's adaptive integrator (ros_integrate: error estimate, step-size control) and
  *                     the outputs evaluated with the end point's derivatives, as the FMU does. */
 #define _POSIX_C_SOURCE 199309L /* clock_gettime */
@@ -36,25 +36,28 @@ typedef struct {
     double *z;
 } Plant;
 
-static int call(Plant *m, CasadiFn fn, double t, const double *x, double *out0, double *out1) {
+static int call(Plant *m, CasadiFn fn, double t, const double *x, double *out0, double *out1, double *out2) {
     m->arg[0] = &t;
     m->arg[1] = x;
     m->arg[2] = m->u;
     m->arg[3] = m->p;
     m->res[0] = out0;
     m->res[1] = out1;
+    m->res[2] = out2;
     return fn(m->arg, m->res, m->iw, m->w, 0);
 }
 
-static int rhs(void *ctx, double t, const double *x, double *xdot) { return call(ctx, eq_ode, t, x, xdot, NULL); }
+static int rhs(void *ctx, double t, const double *x, double *xdot) {
+    return call(ctx, eq_ode, t, x, xdot, NULL, NULL);
+}
 
 static int rhs_end(void *ctx, double t, const double *x, double *xdot) {
     Plant *m = ctx;
-    return call(m, eq_ode_algebraic, t, x, xdot, m->z);
+    return call(m, eq_ode_algebraic, t, x, xdot, m->z, NULL);
 }
 
-static int jac(void *ctx, double t, const double *x, double *dfdx, double *dfdt) {
-    return call(ctx, eq_ode_jacobian, t, x, dfdx, dfdt);
+static int jac(void *ctx, double t, const double *x, double *xdot, double *dfdx, double *dfdt) {
+    return call(ctx, eq_ode_jacobian, t, x, xdot, dfdx, dfdt);
 }
 
 /* W = I - h d J factored in place (no pivoting: W is close to I at these steps), then solve W y = b */
@@ -141,17 +144,16 @@ double floor_run(int variant, int P, long n_steps, double h, double rtol, const 
             if (variant == FLOOR_BARE) {
                 double *ji = jacobian + i * (NX * NX + NX), *wi = w + i * NX * NX;
                 double f[NX], k1[NX], k2[NX], mid[NX];
-                failed |= call(plant, eq_ode_jacobian, t, xi, ji, ji + NX * NX);
+                failed |= jac(plant, t, xi, f, ji, ji + NX * NX);
                 factor(wi, ji, h * d);
-                failed |= call(plant, eq_ode, t, xi, f, NULL);
                 for (int r = 0; r < NX; r++) k1[r] = f[r] + h * d * ji[NX * NX + r];
                 solve(wi, k1);
                 for (int r = 0; r < NX; r++) mid[r] = xi[r] + 0.5 * h * k1[r];
-                failed |= call(plant, eq_ode, t + 0.5 * h, mid, f, NULL);
+                failed |= rhs(plant, t + 0.5 * h, mid, f);
                 for (int r = 0; r < NX; r++) k2[r] = f[r] - k1[r];
                 solve(wi, k2);
                 for (int r = 0; r < NX; r++) xi[r] += h * (k2[r] + k1[r]);
-                failed |= call(plant, eq_algebraic, t + h, xi, zi, NULL);
+                failed |= call(plant, eq_algebraic, t + h, xi, zi, NULL, NULL);
             } else {
                 RosWorkspace ws = {ros_work + i * ROS_WORK_DOUBLES(NX), pivots + i * LEN(NX)};
                 double ti = t;
@@ -159,7 +161,7 @@ double floor_run(int variant, int P, long n_steps, double h, double rtol, const 
                 int end_evaluated = 0;
                 failed |= ros_integrate(NX, &prob, &ws, &ti, t + h, xi, h_next + i, &steps,
                                         &end_evaluated) != ROS_OK;
-                if (!end_evaluated) failed |= call(plant, eq_algebraic, t + h, xi, zi, NULL);
+                if (!end_evaluated) failed |= call(plant, eq_algebraic, t + h, xi, zi, NULL, NULL);
             }
         }
         const double *in[] = {V_lanes, y_lanes, p_lanes, q_lanes};

@@ -30,13 +30,14 @@ void model_work_free(ModelWork *work, ReleaseFn release) { release(work); }
 typedef int (*CasadiFn)(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);
 
 static int call(ModelWork *m, CasadiFn fn, double t, const double *x, const ModelValues *v, double *out0,
-                double *out1) {
+                double *out1, double *out2) {
     m->arg[0] = &t;
     m->arg[1] = x;
     m->arg[2] = v->u;
     m->arg[3] = v->p;
     m->res[0] = out0;
     m->res[1] = out1;
+    m->res[2] = out2;
     return fn(m->arg, m->res, m->iw, m->w, 0);
 }
 
@@ -47,15 +48,15 @@ int model_calculated_parameters(ModelWork *m, const double *p, double *pc) {
 }
 
 int model_derivatives(ModelWork *m, const ModelValues *v, double *xdot) {
-    return call(m, eq_ode, v->time, v->x, v, xdot, NULL);
+    return call(m, eq_ode, v->time, v->x, v, xdot, NULL, NULL);
 }
 
 int model_algebraics(ModelWork *m, const ModelValues *v, double *z) {
-    return call(m, eq_algebraic, v->time, v->x, v, z, NULL);
+    return call(m, eq_algebraic, v->time, v->x, v, z, NULL, NULL);
 }
 
 int model_full_jacobian(ModelWork *m, const ModelValues *v, double *jac) {
-    return call(m, eq_full_jacobian, v->time, v->x, v, jac, NULL);
+    return call(m, eq_full_jacobian, v->time, v->x, v, jac, NULL, NULL);
 }
 
 /* the states' start values are the initial states: nothing to compute */
@@ -67,21 +68,21 @@ const char *model_initialize(ModelWork *m, ModelValues *v) {
 
 static int rhs(void *ctx, double t, const double *x, double *xdot) {
     ModelWork *m = ctx;
-    return call(m, eq_ode, t, x, m->values, xdot, NULL);
+    return call(m, eq_ode, t, x, m->values, xdot, NULL, NULL);
 }
 
 /* at the end of a communication step: the derivatives and the algebraic variables (the outputs an importer
  * reads next) in one evaluation, whose shared subexpressions are computed once */
 static int rhs_end(void *ctx, double t, const double *x, double *xdot) {
     ModelWork *m = ctx;
-    const int rc = call(m, eq_ode_algebraic, t, x, m->values, xdot, m->z_end);
+    const int rc = call(m, eq_ode_algebraic, t, x, m->values, xdot, m->z_end, NULL);
     memcpy(m->xdot_end, xdot, NX * sizeof(double));
     return rc;
 }
 
-static int jac(void *ctx, double t, const double *x, double *dfdx, double *dfdt) {
+static int jac(void *ctx, double t, const double *x, double *xdot, double *dfdx, double *dfdt) {
     ModelWork *m = ctx;
-    return call(m, eq_ode_jacobian, t, x, m->values, dfdx, dfdt);
+    return call(m, eq_ode_jacobian, t, x, m->values, xdot, dfdx, dfdt);
 }
 
 const char *model_do_step(ModelWork *m, ModelValues *v, double t_end, double h, ModelStep *step) {

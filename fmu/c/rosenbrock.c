@@ -102,11 +102,12 @@ int ros_integrate(const size_t n, const RosProblem *prob, RosWorkspace *ws, doub
     if (!(t_end > *t)) return ROS_OK;
     if (!(h_suggest > 0.0) || !isfinite(h_suggest)) h_suggest = t_end - *t;
     if (prob->h_max > 0.0 && h_suggest > prob->h_max) h_suggest = prob->h_max;
-    if (prob->rhs(prob->ctx, *t, x, f0) != 0 || !ros_all_finite(f0, n)) return finish(ROS_MODEL_FAILED, h_suggest, h, 0, steps_taken);
     if (t_end - *t <= RESOLUTION(*t, t_end)) {
         /* an interval at or below the resolution of time (a master's last step that lands a few ulps short
          * of its end): one explicit Euler step, whose error h^2*|x''|/2 lies far below the rounding of x */
         const double hh = t_end - *t;
+        if (prob->rhs(prob->ctx, *t, x, f0) != 0 || !ros_all_finite(f0, n))
+            return finish(ROS_MODEL_FAILED, h_suggest, h, 0, steps_taken);
         for (size_t i = 0; i < n; i++) xnew[i] = x[i] + hh * f0[i];
         if (!ros_all_finite(xnew, n)) return finish(ROS_MODEL_FAILED, h_suggest, h, 0, steps_taken);
         memcpy(x, xnew, n * sizeof(double));
@@ -115,7 +116,10 @@ int ros_integrate(const size_t n, const RosProblem *prob, RosWorkspace *ws, doub
     }
 
     while (*t < t_end) {
-        if (prob->jac(prob->ctx, *t, x, jac, dfdt) != 0 || !ros_all_finite(jac, n * n) || !ros_all_finite(dfdt, n))
+        /* f, df/dx and df/dt at the step's start in one evaluation: the inputs change between communication
+         * steps, so f at the start is never the previous step's f at its end */
+        if (prob->jac(prob->ctx, *t, x, f0, jac, dfdt) != 0 || !ros_all_finite(f0, n) || !ros_all_finite(jac, n * n) ||
+            !ros_all_finite(dfdt, n))
             return finish(ROS_MODEL_FAILED, h_suggest, h, steps, steps_taken);
         for (;;) {
             if (steps >= prob->max_steps) return finish(ROS_TOO_MANY_STEPS, h_suggest, h, steps, steps_taken);
@@ -172,7 +176,6 @@ int ros_integrate(const size_t n, const RosProblem *prob, RosWorkspace *ws, doub
                 factor = fmax(0.1, fmin(5.0, 0.8 / cbrt(err)));
             if (err <= 1.0) {
                 memcpy(x, xnew, n * sizeof(double));
-                memcpy(f0, f2, n * sizeof(double));
                 *t = last ? t_end : *t + hh;
                 *end_evaluated = last && prob->rhs_end != NULL;
                 /* a step shortened to hit t_end says little about a larger one: keep the suggestion */

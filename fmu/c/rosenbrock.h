@@ -13,8 +13,9 @@
 
 /* Evaluate f(t, x) into xdot. Return 0 on success, nonzero when the model cannot be evaluated. */
 typedef int (*ros_rhs_fn)(void *ctx, double t, const double *x, double *xdot);
-/* Evaluate dfdx (column-major, n x n) and dfdt (n) at (t, x). Return 0 on success. */
-typedef int (*ros_jac_fn)(void *ctx, double t, const double *x, double *dfdx, double *dfdt);
+/* Evaluate f(t, x) into xdot with dfdx (column-major, n x n) and dfdt (n) at the same point, in one
+ * evaluation (a step starts with all three). Return 0 on success. */
+typedef int (*ros_jac_fn)(void *ctx, double t, const double *x, double *xdot, double *dfdx, double *dfdt);
 
 typedef struct {
     ros_rhs_fn rhs;

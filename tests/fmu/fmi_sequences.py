@@ -384,11 +384,12 @@ class FmiCalls(RuleBasedStateMachine):
         self.freed: list[int] = []
         self.blobs: list[Blob] = []
         self.foreign = ctypes.create_string_buffer(2048)  # memory the FMU must never read or write
-        # every sequence starts with a running instance of each interface, so that it reaches deep states
-        for kind in ("CS", "ME"):
+        # every sequence starts with a running instance of each interface and one whose step failed, so that
+        # it reaches deep states (the failed one, otherwise reached only by a rare draw, in every sequence)
+        for kind, target in (("CS", "step"), ("ME", "continuous"), ("CS", "failed")):
             inst = _fresh(self.fmu, self.api, kind)
             self.live.append(inst)
-            self._drive(inst, "step" if kind == "CS" else "continuous")
+            self._drive(inst, target)
 
     def _drive(self, inst: Instance, target: str):
         """Valid calls that take inst from any mode to `target` (through a reset)."""
