@@ -37,6 +37,7 @@ from __future__ import annotations
 import argparse
 import math
 import resource
+import shutil
 import time
 from pathlib import Path
 
@@ -299,6 +300,70 @@ def peak_memory_mib() -> dict[str, float]:
     return {"self_MiB": own, "largest_child_MiB": children}
 
 
+def command_peak_memory(commands: dict[str, list[str]], scratch: Path) -> dict[str, dict]:
+    """Each command (python arguments) run on its own: its largest process's peak resident set (the command
+    or one of its workers, from wait4) and its wall time."""
+    import os
+    import subprocess
+    import sys
+
+    out = {}
+    for name, argv in commands.items():
+        log = scratch / f"{name}.stderr"
+        start = time.perf_counter()
+        with log.open("w") as err:
+            proc = subprocess.Popen([sys.executable, *argv], stdout=subprocess.DEVNULL, stderr=err)
+            _, status, usage = os.wait4(proc.pid, 0)
+        code = os.waitstatus_to_exitcode(status)
+        if code != 0:
+            raise RuntimeError(f"{' '.join(argv)} exited with status {code}:\n{log.read_text()[-4000:]}")
+        out[name] = {
+            "command": " ".join(["python", *argv]),
+            "peak_MiB": usage.ru_maxrss / 1024.0,
+            "wall_s": time.perf_counter() - start,
+        }
+    return out
+
+
+def _batch_cpu_seconds(fmu_path: str, experiment, X: np.ndarray) -> float:
+    """CPU seconds of one batch on the compiled path, in a worker process (its loops kept between calls)."""
+    from pipeline.optimize.swarm_evaluator import evaluate_chunk
+
+    start = time.process_time()
+    evaluate_chunk(fmu_path, experiment, X, "compiled")
+    return time.process_time() - start
+
+
+def parallel_ceiling(fmu_path: Path, n_particles: int, duration_s: float, repeats: int = 9, **steps) -> dict:
+    """How much two busy cores slow each other down: one worker's half of the swarm's epoch, in CPU seconds,
+    alone and while the other worker runs the same batch, in `repeats` alternating pairs after a warm-up
+    (medians: single timings of this size scatter by +/- 10 % here). Twice their ratio is the most two
+    workers can gain over one on this machine, with perfect balance and nothing dispatched."""
+    from pipeline.workers import WorkerPool
+
+    x = _experiment(duration_s, **steps)
+    job = (str(fmu_path), x, _swarm(fmu_path, x, n_particles // 2))
+    pool = WorkerPool(2)
+    try:
+        pool.map(_batch_cpu_seconds, [job, job])  # warm-up: start-up, compilation, the kept loops
+        pairs = [
+            (pool.map(_batch_cpu_seconds, [job])[0], max(pool.map(_batch_cpu_seconds, [job, job])))
+            for _ in range(repeats)
+        ]
+    finally:
+        pool.close()
+    alone, together = np.median(pairs, axis=0)
+    together, alone = float(together), float(alone)
+    return {
+        "batch": n_particles // 2,
+        "trial_s": duration_s,
+        "alone_cpu_s": alone,
+        "together_cpu_s": together,
+        "slowdown": together / alone,
+        "ceiling_speedup": 2.0 * alone / together,
+    }
+
+
 def run(args: argparse.Namespace) -> int:
     from fmu.freshness import require_current_fmu
     from pipeline.cosim.compiled import CompiledClosedLoop
@@ -363,6 +428,7 @@ def run(args: argparse.Namespace) -> int:
         "one_worker_s": one,
         "two_workers_s": two,
         "speedup": one / two,
+        "two_cores": parallel_ceiling(fmu, 20, 60.0, **search),
     }
     results["prts_protocol"] = prts_protocol(args.driven_fmu)
     profile = load_profile("paper")
@@ -384,23 +450,43 @@ def run(args: argparse.Namespace) -> int:
         from pipeline.optimize.run import run_optimization
 
         out = args.out.parent / "paper_pso"
-        import shutil
-
         shutil.rmtree(out, ignore_errors=True)
         start = time.perf_counter()
         record = run_optimization(profile, fmu, out, workers=2, progress=None)
+        wall = time.perf_counter() - start
+        shutil.rmtree(out)
+        start = time.perf_counter()
+        converged = run_optimization(profile, fmu, out, workers=2, progress=None, stop_when="converged")
         results["paper_pso_measured"] = {
-            "wall_s": time.perf_counter() - start,
+            "wall_s": wall,
             "workers": 2,
             "best_cost": record["stages"]["synapses"]["best_cost"],
             "seed_cost": record["seed_cost"],
-            "stop_when_converged": converged_projection(record["stages"], profile.pso.n_epochs),
+            "stop_when_converged": {
+                "wall_s": time.perf_counter() - start,
+                "best_cost": converged["stages"]["synapses"]["best_cost"],
+                "stopped_at_epochs": {s: r["epochs"] for s, r in converged["stages"].items()},
+            },
         }
     results["replication"] = replication_times(fmu, profile, args.full, results)
     from pipeline.ssp.trial import two_fmu_trial
 
     results["two_fmu_trial"] = two_fmu_trial(fmu, args.out.parent / "ssp", trial)
     results["peak_memory"] = peak_memory_mib()
+    scratch = args.out.parent / "commands"
+    shutil.rmtree(scratch, ignore_errors=True)
+    scratch.mkdir(parents=True)
+    results["command_peak_memory"] = command_peak_memory(
+        {
+            # the study's first stage to convergence, on two workers: the search's memory
+            "optimize": "-m pipeline optimize --profile paper --stage tonic --workers 2".split()
+            + ["--stop-when", "converged", "--fmu", str(fmu), "--out", str(scratch / "optimize")],
+            # Peterka's protocol with its recordings for the linearizations: the largest single analysis
+            "frequency": "-m analysis frequency --profile paper".split()
+            + ["--fmu", str(args.driven_fmu), "--out", str(scratch / "frequency")],
+        },
+        scratch,
+    )
     results["goals"] = goals(results, "compiled, default steps, P=20", f"compiled, {search_label}, P=20")
     write_json(args.out, results)
 
@@ -455,8 +541,9 @@ def run(args: argparse.Namespace) -> int:
         m = results["paper_pso_measured"]
         c = m["stop_when_converged"]
         print(
-            f"paper PSO measured: {m['wall_s'] / 60:.1f} min; with --stop-when converged its stages would "
-            f"have stopped at epochs {c['stopped_at_epochs']}: {c['projected_wall_s'] / 60:.1f} min"
+            f"paper PSO measured: {m['wall_s']:.0f} s, best cost {m['best_cost']:.7f}; with --stop-when "
+            f"converged {c['wall_s']:.0f} s (stages stopped at epochs {c['stopped_at_epochs']}), best cost "
+            f"{c['best_cost']:.7f}"
         )
     r = results["replication"]
     print(
@@ -473,25 +560,22 @@ def run(args: argparse.Namespace) -> int:
         f"|angle| difference {diffs['two_fmu_mode']['body_angle_deg']:.1e} (two-FMU mode), "
         f"{diffs['fmpy_ssp_master']['body_angle_deg']:.1e} deg (fmpy)"
     )
+    w = results["workers"]["two_cores"]
+    print(
+        f"two busy cores: a batch of {w['batch']} takes {w['slowdown']:.3f}x its CPU time alone, so two "
+        f"workers can gain at most {w['ceiling_speedup']:.2f}x"
+    )
     m = results["peak_memory"]
     print(
-        f"peak memory: {m['self_MiB']:.0f} MiB (this process), "
-        f"{m['largest_child_MiB']:.0f} MiB (largest worker)"
+        f"peak memory of the bench process (everything above in one process): {m['self_MiB']:.0f} MiB, "
+        f"{m['largest_child_MiB']:.0f} MiB (its largest worker)"
     )
+    for c in results["command_peak_memory"].values():
+        print(f"peak memory of `{c['command']}`: {c['peak_MiB']:.0f} MiB (its largest process)")
     for goal in results["goals"]:
         print(f"goal {goal['goal']}: {goal['measured']} ({goal['status']})")
     print(f"wrote {args.out}")
     return 0
-
-
-def converged_projection(stages: dict, n_epochs: int) -> dict:
-    """A measured run's time had each stage stopped at its converged_epoch (pipeline.pso.convergence_epoch)
-    instead of running all epochs: each stage's wall time scaled by its share of epochs."""
-    stopped = {
-        s: r["converged_epoch"] if r["converged_epoch"] is not None else n_epochs for s, r in stages.items()
-    }
-    projected = sum(r["wall_time_s"] * (stopped[s] + 1) / (n_epochs + 1) for s, r in stages.items())
-    return {"stopped_at_epochs": stopped, "projected_wall_s": projected}
 
 
 def goals(results: dict, default_row: str, search_row: str) -> list[dict]:
@@ -509,7 +593,8 @@ def goals(results: dict, default_row: str, search_row: str) -> list[dict]:
     search = timings[search_row]["speedup_vs_naive_per_simulated_second"]
     default = timings[default_row]["speedup_vs_naive_per_simulated_second"]
     pso = results.get("paper_pso_measured", {}).get("wall_s")
-    memory = max(results["peak_memory"].values())
+    converged = results.get("paper_pso_measured", {}).get("stop_when_converged", {}).get("wall_s")
+    memory = max(c["peak_MiB"] for c in results["command_peak_memory"].values())
     limits = [r for r in timings if r.startswith("physical limit") and "bare" in r]
     out = [
         goal("search steps >= 400x naive (P=20)", search, search >= 400, "x"),
@@ -518,7 +603,13 @@ def goals(results: dict, default_row: str, search_row: str) -> list[dict]:
             "1 -> 2 workers >= 1.9x", results["workers"]["speedup"], results["workers"]["speedup"] >= 1.9, "x"
         ),
         goal("paper-scale PSO <= 90 s measured (--full)", pso, None if pso is None else pso <= 90, " s"),
-        goal("peak memory <= 250 MiB per process", memory, memory <= 250, " MiB"),
+        goal(
+            "paper-scale PSO with --stop-when converged <= 90 s measured (--full)",
+            converged,
+            None if converged is None else converged <= 90,
+            " s",
+        ),
+        goal("peak memory <= 250 MiB per process (each command's largest)", memory, memory <= 250, " MiB"),
         goal("make pipeline (paper) <= 6 min", None, None),
     ]
     for row in limits:

@@ -358,6 +358,8 @@ BODY_STATES = ("body.angle", "body.angular_velocity")
 #: every how many recorded samples the trajectory is linearized (10 ms records: 5 Hz, still about 1500
 #: samples over five 60.5 s cycles, and the neuromuscular Jacobian changes on the stimulus's time scale)
 ORBIT_SUBSAMPLE = 20
+#: samples linearized, and their frozen neuromuscular systems solved, at once
+SAMPLE_BLOCK = 128
 
 
 class OrbitLinearization:
@@ -412,7 +414,13 @@ class OrbitLinearization:
         r = platform[samples * record_every]
         jacobians = self._closed_loop_jacobians(j)
         n = samples.size
-        a, b = (np.array(m) for m in jacobians.map(n)(x.T, voltages.T, r.T))
+        # a block of samples per evaluation: casadi hands its results to numpy through a list of Python
+        # floats, tens of MB for all samples at once (docs/performance.md: peak memory)
+        blocks = [
+            [np.array(m) for m in jacobians.map(len(x[k]))(x[k].T, voltages[k].T, r[k].T)]
+            for k in (slice(start, start + SAMPLE_BLOCK) for start in range(0, n, SAMPLE_BLOCK))
+        ]
+        a, b = (np.concatenate(parts, axis=1) for parts in zip(*blocks, strict=True))
         n_s = a.shape[0]
         a = a.reshape(n_s, n, n_s).transpose(1, 0, 2)
         b = b.reshape(n_s, n, 2).transpose(1, 0, 2)
@@ -458,8 +466,14 @@ class OrbitLinearization:
         drive = np.concatenate([self._a_fb, self._b_f], axis=2)
         eye = np.eye(self._a_ff.shape[1])
         response = np.empty((2, 4, omega.size), dtype=complex)
+        frozen = np.empty(direct.shape, dtype=complex)
         for k, w in enumerate(omega):
-            frozen = self._a_bf @ np.linalg.solve(1j * w * eye - self._a_ff, drive) + direct
+            # a block of samples at a time: the complex systems of all samples at once take tens of MB
+            # (docs/performance.md: peak memory); each sample's arithmetic is the same
+            for start in range(0, len(frozen), SAMPLE_BLOCK):
+                block = slice(start, start + SAMPLE_BLOCK)
+                system = 1j * w * eye - self._a_ff[block]
+                frozen[block] = self._a_bf[block] @ np.linalg.solve(system, drive[block]) + direct[block]
             response[:, :, k] = frozen.mean(axis=0)
         return control.frd(
             response,

@@ -1,11 +1,11 @@
 """Peterka's protocol as an experiment: PRTS platform tilts through the driven-platform FMU.
 
 The protocol's settings (pipeline.cosim.protocol.Protocol): conditions, each a PRTS of one length at one
-peak-to-peak amplitude, run for a whole number of cycles of which the first is discarded. All conditions
-of one PRTS length run in lockstep on the
-compiled evaluation path (pipeline.cosim.compiled) through BlockPersonDrivenPlatform.fmu, with the design,
-the steps and the controller of the experiment they are given, and one more run with the platform still
-(quiet stance). For every condition:
+peak-to-peak amplitude, run for a whole number of cycles of which the first is discarded. Conditions of
+one PRTS length run in lockstep batches (of at most BATCH_RUNS runs) on the compiled evaluation path
+(pipeline.cosim.compiled) through BlockPersonDrivenPlatform.fmu, with the design, the steps and the
+controller of the experiment they are given, and one more run with the platform still (quiet stance).
+For every condition:
 
 * the body-sway FRF the way Peterka's analysis computes it (analysis.frequency: band-averaged spectra,
   coherence, 95 % limits);
@@ -105,22 +105,43 @@ def _quiet_stance(body_angle_deg: np.ndarray, time_s: np.ndarray, settle_s: floa
     }
 
 
-def _groups(protocol: Protocol) -> list[tuple[list[Condition], int]]:
-    """The protocol's lockstep batches: the conditions of one PRTS length, and their number of cycles."""
+#: runs per lockstep batch: a batch's recordings (plant states and SNS voltages every 10 ms, about 17 MB per
+#: run of six 60.5 s cycles) and their linearizations set the command's peak memory; the co-simulation is a
+#: small part of the protocol's time (docs/performance.md)
+BATCH_RUNS = 1
+
+
+@dataclass(frozen=True)
+class Batch:
+    """Runs co-simulated in lockstep: conditions of one PRTS length, for the length's largest number of
+    cycles, and optionally the quiet stance (a still platform for as long)."""
+
+    conditions: list[Condition]
+    period_s: float
+    cycles: int
+    quiet_stance: bool
+
+    def duration_s(self, experiment: Experiment) -> float:
+        return shortened(experiment, self.cycles * self.period_s).duration_s
+
+
+def _batches(protocol: Protocol) -> list[Batch]:
+    """The protocol's batches of at most BATCH_RUNS runs; the quiet stance runs with the first PRTS length."""
     conditions = protocol.conditions()
-    groups = []
+    batches: list[Batch] = []
     for states in dict.fromkeys(c.states for c in conditions):
         group = [c for c in conditions if c.states == states]
-        groups.append((group, max(c.cycles for c in group)))
-    return groups
+        runs = group if batches else [*group, None]  # None: the quiet stance
+        period, cycles = stimulus_of(group[0]).period_s, max(c.cycles for c in group)
+        for k in range(0, len(runs), BATCH_RUNS):
+            part = runs[k : k + BATCH_RUNS]
+            batches.append(Batch([c for c in part if c is not None], period, cycles, None in part))
+    return batches
 
 
 def protocol_duration_s(experiment: Experiment, protocol: Protocol) -> float:
     """Simulated seconds of the protocol's batches, one after the other (what progress counts)."""
-    return sum(
-        shortened(experiment, cycles * stimulus_of(group[0]).period_s).duration_s
-        for group, cycles in _groups(protocol)
-    )
+    return sum(batch.duration_s(experiment) for batch in _batches(protocol))
 
 
 def run_protocol(
@@ -134,26 +155,24 @@ def run_protocol(
     quiet = None
     simulation_s = simulated_s = 0.0
     done_s = 0.0
-    for group, cycles in _groups(protocol):
+    for batch in _batches(protocol):
         report = None if progress is None else (lambda t, offset=done_s: progress(offset + t))
-        group_results, group_quiet, timing = _run_group(
-            driven_fmu, experiment, free_parameters, group, cycles, quiet is None, report
-        )
-        done_s += shortened(experiment, cycles * stimulus_of(group[0]).period_s).duration_s
-        results.update(group_results)
-        quiet = quiet or group_quiet
+        found, batch_quiet, timing = _run_batch(driven_fmu, experiment, free_parameters, batch, report)
+        done_s += batch.duration_s(experiment)
+        results.update(found)
+        quiet = quiet or batch_quiet
         simulation_s, simulated_s = simulation_s + timing[0], simulated_s + timing[1]
     elapsed = time.perf_counter() - started
     return ProtocolResult([results[c] for c in conditions], quiet, elapsed, simulation_s, simulated_s)
 
 
-def _run_group(driven_fmu, experiment, free_parameters, group, cycles, with_quiet_stance, progress=None):
-    """One lockstep batch: the group's conditions (same PRTS length) and optionally a still platform.
+def _run_batch(driven_fmu, experiment, free_parameters, batch: Batch, progress=None):
+    """One lockstep batch.
 
     Returns ({condition: result}, the quiet-stance record or None, (simulation wall s, simulated s)).
     """
-    period = stimulus_of(group[0]).period_s
-    x = shortened(experiment, cycles * period)
+    group, with_quiet_stance, period = batch.conditions, batch.quiet_stance, batch.period_s
+    x = shortened(experiment, batch.cycles * period)
     h_s = x.simulation.communication_step_s
     n_runs = len(group) + int(with_quiet_stance)
     with CompiledClosedLoop(driven_fmu, x, n_runs, record_states=True) as loop:
