@@ -13,17 +13,20 @@ with the machine's load):
   (analysis/bench_accuracy.py);
 - the reset: what starting a batch of runs (resetting and initializing the FMU instances, the SNS's
   steady state) costs against the batch;
-- workers: a swarm evaluated on 1 and 2 worker processes;
+- workers: a swarm evaluated on 1 and 2 worker processes, and what two busy cores cost each other (the
+  most two workers can gain);
 - Dask: the per-epoch overhead of a local Dask cluster (pipeline.cluster) against the local
   pool with as many worker processes, on the paper's swarm with 2 s and 60 s trials (median of 9
   alternating epochs);
 - Peterka's protocol (analysis.protocol) on the FSA design through the driven-platform plant: the paper
   profile's PRTS conditions (five amplitudes x 6 cycles x 60.5 s and the 80-state human conditions) on the
   compiled path, co-simulation and analysis timed apart;
-- the paper-scale PSO: projected from timed epochs and, with --full, measured once end to end;
+- the paper-scale PSO: projected from timed epochs and, with --full, measured end to end, once with every
+  epoch (the study's protocol) and once with --stop-when converged;
 - the study through two FMUs: a 60 s trial of the plant and SNS controller FMUs from the SSP package,
   stepped by fmpy's SSP master and by our master's two-FMU mode, against the Python master (pipeline.ssp);
-- peak memory (resident set of this process and its children).
+- peak memory: of each product command run on its own (an optimization, Peterka's protocol), and of this
+  process, which holds all of the above at once.
 
 Short trials are timed and scaled to 60 s (the cost per step does not depend on the trial length). The
 single-process paths are timed in CPU time (the best of three runs), which the other jobs of a shared
@@ -300,26 +303,49 @@ def peak_memory_mib() -> dict[str, float]:
     return {"self_MiB": own, "largest_child_MiB": children}
 
 
+#: runs `python -m MODULE ARGS...` and writes, as it ends, the peak resident set of its own process and of
+#: its largest worker (KiB). Measured from inside: a child of the bench process would inherit the bench's
+#: peak through fork and exec (Linux keeps ru_maxrss across execve), the child's own /proc VmHWM does not.
+_PEAK_LAUNCHER = """
+import json, resource, runpy, sys
+report, sys.argv = sys.argv[1], sys.argv[2:]
+try:
+    runpy.run_module(sys.argv[0], run_name="__main__", alter_sys=True)
+finally:
+    own = next(int(line.split()[1]) for line in open("/proc/self/status") if line.startswith("VmHWM:"))
+    workers = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    with open(report, "w") as out:
+        json.dump({"own_KiB": own, "largest_worker_KiB": workers}, out)
+"""
+
+
 def command_peak_memory(commands: dict[str, list[str]], scratch: Path) -> dict[str, dict]:
-    """Each command (python arguments) run on its own: its largest process's peak resident set (the command
-    or one of its workers, from wait4) and its wall time."""
-    import os
+    """Each command (`python -m MODULE ARGS...` as [MODULE, ARGS...]) run on its own: the peak resident set
+    of its largest process (the command or one of its workers) and its wall time."""
+    import json
     import subprocess
     import sys
 
     out = {}
     for name, argv in commands.items():
-        log = scratch / f"{name}.stderr"
+        log, report = scratch / f"{name}.stderr", scratch / f"{name}.memory.json"
         start = time.perf_counter()
         with log.open("w") as err:
-            proc = subprocess.Popen([sys.executable, *argv], stdout=subprocess.DEVNULL, stderr=err)
-            _, status, usage = os.wait4(proc.pid, 0)
-        code = os.waitstatus_to_exitcode(status)
+            code = subprocess.call(
+                [sys.executable, "-c", _PEAK_LAUNCHER, str(report), *argv],
+                stdout=subprocess.DEVNULL,
+                stderr=err,
+            )
         if code != 0:
-            raise RuntimeError(f"{' '.join(argv)} exited with status {code}:\n{log.read_text()[-4000:]}")
+            raise RuntimeError(
+                f"python -m {' '.join(argv)} exited with status {code}:\n{log.read_text()[-4000:]}"
+            )
+        peak = json.loads(report.read_text())
         out[name] = {
-            "command": " ".join(["python", *argv]),
-            "peak_MiB": usage.ru_maxrss / 1024.0,
+            "command": " ".join(["python -m", *argv]),
+            "own_peak_MiB": peak["own_KiB"] / 1024.0,
+            "largest_worker_peak_MiB": peak["largest_worker_KiB"] / 1024.0,
+            "peak_MiB": max(peak.values()) / 1024.0,
             "wall_s": time.perf_counter() - start,
         }
     return out
@@ -397,7 +423,8 @@ def run(args: argparse.Namespace) -> int:
         f"search steps ({search['communication_step_ms']:g} ms/{search['sns_step_ms']:g} ms, "
         f"tolerance {search['fmu_tolerance']:g})"
     )
-    add(NAIVE, naive_loop(fmu, 2.0), 1, 1.0)
+    naive = [naive_loop(fmu, 2.0) for _ in range(3)]  # the baseline of every ratio: the best of three too
+    add(NAIVE, (min(w for w, _ in naive), min(c for _, c in naive)), 1, 1.0)
     add("fmu path (Python master), P=1", loop_seconds(ClosedLoop, fmu, 1, 3.0, repeats=1), 1, 1.0)
     add("fmu path (Python master), P=20", loop_seconds(ClosedLoop, fmu, 20, 2.0, repeats=1), 20, 1.0)
     for label, steps, h in (
@@ -479,10 +506,10 @@ def run(args: argparse.Namespace) -> int:
     results["command_peak_memory"] = command_peak_memory(
         {
             # the study's first stage to convergence, on two workers: the search's memory
-            "optimize": "-m pipeline optimize --profile paper --stage tonic --workers 2".split()
+            "optimize": "pipeline optimize --profile paper --stage tonic --workers 2".split()
             + ["--stop-when", "converged", "--fmu", str(fmu), "--out", str(scratch / "optimize")],
             # Peterka's protocol with its recordings for the linearizations: the largest single analysis
-            "frequency": "-m analysis frequency --profile paper".split()
+            "frequency": "analysis frequency --profile paper".split()
             + ["--fmu", str(args.driven_fmu), "--out", str(scratch / "frequency")],
         },
         scratch,
