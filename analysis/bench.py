@@ -303,9 +303,10 @@ def peak_memory_mib() -> dict[str, float]:
     return {"self_MiB": own, "largest_child_MiB": children}
 
 
-#: runs `python -m MODULE ARGS...` and writes, as it ends, the peak resident set of its own process and of
-#: its largest worker (KiB). Measured from inside: a child of the bench process would inherit the bench's
-#: peak through fork and exec (Linux keeps ru_maxrss across execve), the child's own /proc VmHWM does not.
+#: runs `python -m MODULE ARGS...` and writes, as it ends, the peak resident set of its own process and
+#: the largest of its workers' (KiB). Measured from inside: a child of the bench process would inherit the
+#: bench's peak through fork and exec (Linux keeps ru_maxrss across execve); the command's own /proc VmHWM
+#: does not, and its workers inherit at most the command's size when it started them.
 _PEAK_LAUNCHER = """
 import json, resource, runpy, sys
 report, sys.argv = sys.argv[1], sys.argv[2:]
@@ -378,8 +379,7 @@ def parallel_ceiling(fmu_path: Path, n_particles: int, duration_s: float, repeat
         ]
     finally:
         pool.close()
-    alone, together = np.median(pairs, axis=0)
-    together, alone = float(together), float(alone)
+    alone, together = (float(v) for v in np.median(pairs, axis=0))
     return {
         "batch": n_particles // 2,
         "trial_s": duration_s,

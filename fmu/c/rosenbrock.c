@@ -116,8 +116,9 @@ int ros_integrate(const size_t n, const RosProblem *prob, RosWorkspace *ws, doub
     }
 
     while (*t < t_end) {
-        /* f, df/dx and df/dt at the step's start in one evaluation: the inputs change between communication
-         * steps, so f at the start is never the previous step's f at its end */
+        /* f, df/dx and df/dt at the step's start in one evaluation, which costs little more than the
+         * Jacobian alone: a doStep's first step cannot reuse an earlier f (the inputs changed), and a later
+         * internal step recomputes f with its Jacobian rather than keep the previous step's end value */
         if (prob->jac(prob->ctx, *t, x, f0, jac, dfdt) != 0 || !ros_all_finite(f0, n) || !ros_all_finite(jac, n * n) ||
             !ros_all_finite(dfdt, n))
             return finish(ROS_MODEL_FAILED, h_suggest, h, steps, steps_taken);
