@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+import analysis.protocol as protocol_module
 from analysis.frequency import peterka_bands
 from analysis.protocol import run_protocol, stimulus_of
 from analysis.stimulus import PRTS_REGISTERS
@@ -71,3 +72,41 @@ def test_a_short_protocol_on_the_study_design(driven_plant_fmu):
     assert quiet["duration_s"] == pytest.approx(60.0)
     assert 0.1 < abs(quiet["mean_lean_deg"]) < 1.0 and quiet["peak_to_peak_deg"] < 1.0
     assert result.wall_time_s > 0
+
+
+def test_the_batches_cover_every_condition_once_and_the_quiet_stance_with_the_first_length():
+    protocol = Protocol()  # five 242-state conditions and two 80-state ones
+    for size in (1, 2, 3, 8):
+        with pytest.MonkeyPatch.context() as patch:
+            patch.setattr(protocol_module, "BATCH_RUNS", size)
+            batches = protocol_module._batches(protocol)
+        runs = [c for b in batches for c in b.conditions]
+        assert sorted(runs, key=str) == sorted(protocol.conditions(), key=str)
+        assert all(len(b.conditions) + b.quiet_stance <= size for b in batches)
+        (quiet,) = [b for b in batches if b.quiet_stance]
+        assert quiet.period_s == stimulus_of(Condition(242, 1.0, 6)).period_s
+        for b in batches:
+            assert {stimulus_of(c).period_s for c in b.conditions} <= {b.period_s}
+
+
+def test_the_results_do_not_depend_on_how_the_runs_are_batched(driven_plant_fmu):
+    # the runs are independent: one per batch (the default, for memory) and all together give the same
+    # numbers, bit for bit
+    x = dataclasses.replace(load_experiment("fsa"), reading="reconstruction_v1")
+    with ClosedLoop(driven_plant_fmu, x) as loop:
+        free = loop.network.spec.free_parameter_defaults()
+    protocol = Protocol.from_settings(
+        {"states": 80, "amplitudes_deg": [1.0, 4.0], "cycles": 2, "human_amplitudes_deg": []}
+    )
+    results = []
+    for size in (1, 3):
+        with pytest.MonkeyPatch.context() as patch:
+            patch.setattr(protocol_module, "BATCH_RUNS", size)
+            results.append(run_protocol(driven_plant_fmu, x, free, protocol))
+    alone, together = results
+    assert alone.quiet_stance == together.quiet_stance
+    for a, b in zip(alone.conditions, together.conditions, strict=True):
+        assert a.condition == b.condition and a.failure is None and b.failure is None
+        for curve in ("frf", "linear"):
+            np.testing.assert_array_equal(getattr(a, curve).response, getattr(b, curve).response)
+        assert (a.orbit, a.max_ankle_deg, a.rms_sway_deg) == (b.orbit, b.max_ankle_deg, b.rms_sway_deg)
