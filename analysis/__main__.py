@@ -84,7 +84,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _frequency(args: argparse.Namespace) -> int:
-    from .report_frequency import DEFAULT_DRIVEN_FMU, run_frequency
+    from fmu.freshness import DEFAULT_DRIVEN_FMU
+
+    from .report_frequency import run_frequency
 
     summary = run_frequency(
         args.fmu or DEFAULT_DRIVEN_FMU,

@@ -38,15 +38,18 @@ docs/performance.md, each with its measured value.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import resource
 import shutil
+import subprocess
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from fmu.freshness import DEFAULT_PLANT_FMU
+from fmu.freshness import DEFAULT_DRIVEN_FMU, DEFAULT_PLANT_FMU, plant_fmu_help
 from pipeline.cosim.runfiles import write_json
 
 from .bench_accuracy import step_accuracy
@@ -70,11 +73,11 @@ def register(subparsers) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--fmu", type=Path, default=DEFAULT_PLANT_FMU)
+    p.add_argument("--fmu", type=Path, default=DEFAULT_PLANT_FMU, help=plant_fmu_help())
     p.add_argument(
         "--driven-fmu",
         type=Path,
-        default=DEFAULT_PLANT_FMU.with_name("BlockPersonDrivenPlatform.fmu"),
+        default=DEFAULT_DRIVEN_FMU,
         help="the driven-platform plant, for Peterka's protocol",
     )
     p.add_argument("--out", type=Path, default=Path("build/bench/results.json"))
@@ -323,10 +326,6 @@ finally:
 def command_peak_memory(commands: dict[str, list[str]], scratch: Path) -> dict[str, dict]:
     """Each command (`python -m MODULE ARGS...` as [MODULE, ARGS...]) run on its own: the peak resident set
     of its largest process (the command or one of its workers) and its wall time."""
-    import json
-    import subprocess
-    import sys
-
     out = {}
     for name, argv in commands.items():
         log, report = scratch / f"{name}.stderr", scratch / f"{name}.memory.json"

@@ -121,8 +121,9 @@ class Batch:
     cycles: int
     quiet_stance: bool
 
-    def duration_s(self, experiment: Experiment) -> float:
-        return shortened(experiment, self.cycles * self.period_s).duration_s
+    def experiment(self, experiment: Experiment) -> Experiment:
+        """`experiment` for as long as the batch runs."""
+        return shortened(experiment, self.cycles * self.period_s)
 
 
 def _batches(protocol: Protocol) -> list[Batch]:
@@ -141,7 +142,7 @@ def _batches(protocol: Protocol) -> list[Batch]:
 
 def protocol_duration_s(experiment: Experiment, protocol: Protocol) -> float:
     """Simulated seconds of the protocol's batches, one after the other (what progress counts)."""
-    return sum(batch.duration_s(experiment) for batch in _batches(protocol))
+    return sum(batch.experiment(experiment).duration_s for batch in _batches(protocol))
 
 
 def run_protocol(
@@ -158,7 +159,7 @@ def run_protocol(
     for batch in _batches(protocol):
         report = None if progress is None else (lambda t, offset=done_s: progress(offset + t))
         found, batch_quiet, timing = _run_batch(driven_fmu, experiment, free_parameters, batch, report)
-        done_s += batch.duration_s(experiment)
+        done_s += batch.experiment(experiment).duration_s
         results.update(found)
         quiet = quiet or batch_quiet
         simulation_s, simulated_s = simulation_s + timing[0], simulated_s + timing[1]
@@ -172,7 +173,7 @@ def _run_batch(driven_fmu, experiment, free_parameters, batch: Batch, progress=N
     Returns ({condition: result}, the quiet-stance record or None, (simulation wall s, simulated s)).
     """
     group, with_quiet_stance, period = batch.conditions, batch.quiet_stance, batch.period_s
-    x = shortened(experiment, batch.cycles * period)
+    x = batch.experiment(experiment)
     h_s = x.simulation.communication_step_s
     n_runs = len(group) + int(with_quiet_stance)
     with CompiledClosedLoop(driven_fmu, x, n_runs, record_states=True) as loop:

@@ -32,7 +32,7 @@ from pathlib import Path
 import matplotlib
 import numpy as np
 
-from fmu.freshness import DEFAULT_PLANT_FMU, require_current_fmu
+from fmu.freshness import DEFAULT_DRIVEN_FMU, require_current_fmu
 from pipeline.cosim.experiment import load_experiment, with_reading
 from pipeline.cosim.master import ClosedLoop, PlantConstants
 from pipeline.cosim.params import load_params
@@ -61,7 +61,6 @@ from .protocol import ConditionResult, protocol_duration_s, run_protocol, stimul
 #: the study's own parameter values by column (Tables 1-2)
 STUDY_VALUES = {"hilts": STUDY_HILTS, "pso": STUDY_PSO}
 #: the driven-platform plant the protocol needs, beside the study's plant
-DEFAULT_DRIVEN_FMU = DEFAULT_PLANT_FMU.with_name("BlockPersonDrivenPlatform.fmu")
 #: RMS error tables use only bands whose coherence reaches this
 ERROR_COHERENCE = 0.8
 DENSE_HZ = np.geomspace(0.01, 3.0, 200)

@@ -32,6 +32,8 @@ BUILDER_FILES = (
 BUILD_INFO = "resources/build-info.json"
 #: where `make fmu` puts the study's plant: the commands' default (fmu.paths.build_dir)
 DEFAULT_PLANT_FMU = default_fmu("BlockPerson")
+#: and its driven-platform plant, Peterka's protocol's
+DEFAULT_DRIVEN_FMU = default_fmu("BlockPersonDrivenPlatform")
 
 
 def default_plant_fmu(path: Path | None) -> Path:
