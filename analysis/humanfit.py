@@ -32,13 +32,12 @@ from analysis.protocol import stimulus_of
 from pipeline.cosim.compiled import CompiledClosedLoop
 from pipeline.cosim.master import held_platform
 from pipeline.optim.pso import Problem
-from pipeline.replication.evaluate import with_values
 from pipeline.run.rundir import OutputFolder, add_force_option, check_output_path
-from pipeline.study.balance import FREE_PARAMETER_RANGES, build_balance_network
+from pipeline.study.balance import FREE_PARAMETER_RANGES, HUMAN_FIT_OPTIONS, build_balance_network
 from pipeline.study.experiment import Experiment, shortened
 from pipeline.study.profile import DEFAULT_TONIC_RANGE
 from pipeline.study.protocol import HUMAN_AMPLITUDES_DEG, HUMAN_PRTS_STATES, Condition
-from pipeline.study.readings import UNKNOWNS
+from pipeline.study.readings import UNKNOWN_BY_NAME, UNKNOWNS, Unknown
 
 #: the z of a band whose coherence is 0: four SD from people, in gain and in phase
 Z_INCOHERENT = 4.0
@@ -47,8 +46,65 @@ Z_INCOHERENT = 4.0
 #: project choice, low enough that the controller cannot stand by co-contraction (docs/analysis.md)
 TONIC_LIMIT_PERCENT = 10.0
 TONIC_SCALE = 2.0
-#: the network unknowns of the readings that the fit moves (continuous, target "design")
-FITTED_UNKNOWNS = tuple(u for u in UNKNOWNS if u.target == "design" and not u.is_choice)
+#: the motor neurons' tonic drive, an unknown of the readings that is also an option of the fit
+TONIC_DRIVE = UNKNOWN_BY_NAME["sum_bias_nA"]
+#: the network unknowns of the readings that the fit always moves (continuous, target "design")
+FITTED_UNKNOWNS = tuple(
+    u for u in UNKNOWNS if u.target == "design" and not u.is_choice and u.name != TONIC_DRIVE.name
+)
+#: each option of the fit (HUMAN_FIT_OPTIONS): the BalanceDesign values it moves, over these ranges. An
+#: option that is off leaves its values at the design's (the structure off, the reading's tonic drive).
+OPTION_PARAMETERS: dict[str, tuple[Unknown, ...]] = {
+    "transport_delay": (
+        Unknown(
+            "transport_delay_ms",
+            "design",
+            "people's sensorimotor delay, 0.1-0.15 s (Peterka 2002; the shipped IC-model tables)",
+            "ms",
+            low=100.0,
+            high=150.0,
+        ),
+    ),
+    "slow_torque_feedback": (
+        Unknown(
+            "slow_torque_tau_ms",
+            "design",
+            "the torque feedback's low-pass in Peterka's and Pasma's models, 10-20 s",
+            "ms",
+            low=10000.0,
+            high=20000.0,
+        ),
+        Unknown("slow_torque_gain", "design", "the path's gain onto the error neuron", "", low=0.05, high=4.0),
+    ),
+    "vestibular": (
+        Unknown(
+            "vestibular_gain",
+            "design",
+            "the graviceptive channel's weight beside the proprioceptive one",
+            "",
+            low=0.1,
+            high=3.0,
+        ),
+        Unknown(
+            "reweighting_ratio",
+            "design",
+            "the proprioceptive weight's scale at a conflict of R (1: no reweighting)",
+            "",
+            low=0.05,
+            high=1.0,
+        ),
+        Unknown(
+            "reweighting_tau_ms",
+            "design",
+            "how slowly the conflict (the tilt's size) is sensed",
+            "ms",
+            low=500.0,
+            high=10000.0,
+        ),
+    ),
+    "tonic_drive": (TONIC_DRIVE,),
+}
+assert tuple(OPTION_PARAMETERS) == HUMAN_FIT_OPTIONS
 #: the synapse parameters' search half-band around the seed (fraction)
 SYNAPSE_BAND = 0.5
 
@@ -58,14 +114,24 @@ def fit_conditions(cycles: int) -> list[Condition]:
     return [Condition(HUMAN_PRTS_STATES, a, cycles) for a in HUMAN_AMPLITUDES_DEG]
 
 
+def fitted_values(options=HUMAN_FIT_OPTIONS) -> tuple[Unknown, ...]:
+    """The design values a fit with these options moves: the always-fitted unknowns, then the options'."""
+    unknown = sorted(set(options) - set(HUMAN_FIT_OPTIONS))
+    if unknown:
+        raise ValueError(f"unknown fit option(s) {unknown}; expected some of {list(HUMAN_FIT_OPTIONS)}")
+    return FITTED_UNKNOWNS + tuple(p for o in HUMAN_FIT_OPTIONS if o in options for p in OPTION_PARAMETERS[o])
+
+
 def fit_problem(
     experiment: Experiment,
     seed_free: dict[str, float],
     tonic_range: tuple[float, float] = DEFAULT_TONIC_RANGE,
+    options=HUMAN_FIT_OPTIONS,
 ) -> Problem:
     """The search box: every free parameter (tonic currents over `tonic_range` times their start, the
     profile's tonic range; synapse parameters within SYNAPSE_BAND of it; both inside their physiological
-    ranges), then each fitted network unknown over its declared range, starting at the reading's value."""
+    ranges), then each fitted design value over its declared range, starting at the design's value (the
+    middle of the range for a structure option that the design has off)."""
     names, seed, lower, upper = [], [], [], []
     for name, value in seed_free.items():
         low, high = FREE_PARAMETER_RANGES[name]
@@ -78,9 +144,10 @@ def fit_problem(
         lower.append(max(a, low))
         upper.append(min(b, high))
     design = experiment.balance_design()
-    for unknown in FITTED_UNKNOWNS:
+    for unknown in fitted_values(options):
+        value = float(getattr(design, unknown.name))
         names.append(unknown.name)
-        seed.append(float(getattr(design, unknown.name)))
+        seed.append(value if unknown.low <= value <= unknown.high else unknown.from_unit(0.5))
         lower.append(unknown.low)
         upper.append(unknown.high)
     return Problem(
@@ -88,17 +155,24 @@ def fit_problem(
         lower=lower,
         upper=upper,
         names=names,
-        context={"fit": "human-frf", "experiment": experiment.to_dict()},
+        context={
+            "fit": "human-frf",
+            "experiment": experiment.to_dict(),
+            "options": [o for o in HUMAN_FIT_OPTIONS if o in options],
+        },
     )
 
 
 def split(names, x) -> tuple[dict[str, float], dict[str, float]]:
-    """A candidate as (free parameters, network unknowns)."""
+    """A candidate as (free parameters, design values)."""
     values = dict(zip(names, map(float, x), strict=True))
-    unknowns = {u.name for u in FITTED_UNKNOWNS}
-    return {k: v for k, v in values.items() if k not in unknowns}, {
-        k: v for k, v in values.items() if k in unknowns
-    }
+    free = {k: v for k, v in values.items() if k in FREE_PARAMETER_RANGES}
+    return free, {k: v for k, v in values.items() if k not in free}
+
+
+def subject_of(experiment: Experiment, design_values: dict[str, float]) -> Experiment:
+    """The experiment with a candidate's design values in its [design] section."""
+    return dataclasses.replace(experiment, design={**experiment.design, **design_values})
 
 
 def band_cost(comparison: dict) -> float:
@@ -159,8 +233,8 @@ def run_subject(driven_fmu, experiment: Experiment, free: np.ndarray, cycles: in
 def run_candidate(driven_fmu, experiment: Experiment, names: tuple, x, cycles: int) -> dict:
     """run_subject for a candidate of the search: its network unknowns set, its free parameters in the
     network's order."""
-    free, unknowns = split(names, x)
-    subject = with_values(experiment, unknowns)
+    free, design_values = split(names, x)
+    subject = subject_of(experiment, design_values)
     spec = build_balance_network(subject.balance_design())
     return run_subject(
         Path(driven_fmu), subject, np.array([free[n] for n in spec.free_parameter_names()]), cycles
@@ -170,6 +244,20 @@ def run_candidate(driven_fmu, experiment: Experiment, names: tuple, x, cycles: i
 def evaluate_candidate(driven_fmu, experiment: Experiment, names: tuple, x, cycles: int) -> float:
     """The cost of one candidate (a worker's job: experiment and names travel with it)."""
     return run_candidate(driven_fmu, experiment, names, x, cycles)["cost"]
+
+
+def load_subject(fit_dir: Path, experiment: Experiment) -> tuple[Experiment, Path]:
+    """A fitted subject (a folder of fit-human) on `experiment`: the experiment with its fitted design
+    values, and its free-parameter file. Refuses a subject fitted under another reading."""
+    from pipeline.run.files import read_json
+
+    fitted = read_json(fit_dir / "fit.json", ValueError, "run python -m analysis fit-human first")
+    if fitted["reading"] != experiment.reading:
+        raise ValueError(
+            f"--subject {fit_dir} was fitted under the reading {fitted['reading']!r}, this analysis runs "
+            f"{experiment.reading!r}"
+        )
+    return subject_of(experiment, fitted["design_values"]), fit_dir / "best_params.json"
 
 
 def seed_values(experiment: Experiment, table: dict[str, float] | None) -> dict[str, float]:
@@ -191,13 +279,14 @@ def fit(
     out: Path,
     resume: bool,
     tonic_range: tuple[float, float] = DEFAULT_TONIC_RANGE,
+    options=HUMAN_FIT_OPTIONS,
 ):
-    """Run the fit on `executor`, checkpointed in `out`: (the CMA-ES result, the best subject's
-    run_subject record, its free parameters, its network unknowns)."""
+    """Run the fit with these options on `executor`, checkpointed in `out`: (the CMA-ES result, the best
+    subject's run_subject record, its free parameters, its fitted design values)."""
     from pipeline.optim import cmaes
     from pipeline.optim.pso.progress import EpochProgress
 
-    problem = fit_problem(experiment, start, tonic_range)
+    problem = fit_problem(experiment, start, tonic_range, options)
 
     def evaluate(X):
         return np.array(executor.map(evaluate_candidate, [(experiment, problem.names, x, cycles) for x in X]))
@@ -210,9 +299,9 @@ def fit(
         resume=resume,
         progress=EpochProgress("fit-human"),
     )
-    free, unknowns = split(problem.names, result.best_position)
+    free, design_values = split(problem.names, result.best_position)
     best = run_candidate(driven_fmu, experiment, problem.names, result.best_position, cycles)
-    return result, best, free, unknowns
+    return result, best, free, design_values
 
 
 def _toml_value(value) -> str:
@@ -223,8 +312,8 @@ def _toml_value(value) -> str:
     return repr(float(value))
 
 
-def subject_toml(experiment: Experiment, unknowns: dict[str, float]) -> str:
-    """The fitted subject as an experiment file: the base experiment with the fitted network unknowns in
+def subject_toml(experiment: Experiment, design_values: dict[str, float]) -> str:
+    """The fitted subject as an experiment file: the base experiment with the fitted design values in
     [design], so that every command runs it (``python -m analysis frequency --experiment FILE``)."""
     sections = {
         "experiment": {
@@ -237,7 +326,7 @@ def subject_toml(experiment: Experiment, unknowns: dict[str, float]) -> str:
         "initial": {"body_angle_deg": experiment.body_angle_deg},
         "simulation": dataclasses.asdict(experiment.simulation),
         "cost": dataclasses.asdict(experiment.cost),
-        "design": {**experiment.design, **unknowns},
+        "design": subject_of(experiment, design_values).design,
         "plant": dict(experiment.plant),
     }
     lines = ["# written by python -m analysis fit-human"]
@@ -268,6 +357,13 @@ def register(subparsers) -> None:
         ("seed", "CMA-ES seed"),
     ):
         p.add_argument(f"--{name}", type=int, help=f"{what} (default: the profile's [human_fit])")
+    p.add_argument(
+        "--without",
+        action="append",
+        default=[],
+        choices=HUMAN_FIT_OPTIONS,
+        help="fit without this option of the structure (repeatable; the ablation: docs/analysis.md)",
+    )
     p.add_argument("--workers", type=int, help="worker processes (default: all cores)")
     p.add_argument("--cluster", help='a Dask cluster: "local" or a scheduler address')
     p.add_argument("--fmu", type=Path, help="the driven-platform plant FMU (default: the project's)")
@@ -296,6 +392,7 @@ def run(args) -> int:
         if sizes[name] < low:
             raise ValueError(f"--{name} must be at least {low}, got {sizes[name]}")
     experiment = profile.base_experiment
+    options = tuple(o for o in HUMAN_FIT_OPTIONS if o not in args.without)
     start = seed_values(experiment, dict(STUDY_PSO) if args.start == "study-pso" else None)
     config = CMAESConfig(
         population=sizes["population"], n_epochs=sizes["generations"], rng_seed=sizes["seed"]
@@ -311,7 +408,7 @@ def run(args) -> int:
     ) as folder:
         executor = open_executor(fmu, args.workers, args.cluster)
         try:
-            result, best, free, unknowns = fit(
+            result, best, free, design_values = fit(
                 fmu,
                 experiment,
                 start,
@@ -321,6 +418,7 @@ def run(args) -> int:
                 folder.path,
                 args.resume,
                 profile.tonic_range,
+                options,
             )
         finally:
             executor.close()
@@ -332,7 +430,8 @@ def run(args) -> int:
             "evaluations": result.n_evaluations,
             "generations": len(result.history),
             "free_parameters": free,
-            "network_unknowns": unknowns,
+            "options": list(options),
+            "design_values": design_values,
             "subject": best,
             "conditions": {
                 label: {
@@ -351,7 +450,7 @@ def run(args) -> int:
         }
         write_json(folder.path / "fit.json", summary)
         write_json(folder.path / "best_params.json", free)
-        atomic_write_text(folder.path / "fitted_subject.toml", subject_toml(experiment, unknowns))
+        atomic_write_text(folder.path / "fitted_subject.toml", subject_toml(experiment, design_values))
         result.write_history_csv(folder.path / "history.csv")
     for label, c in summary["conditions"].items():
         print(

@@ -39,7 +39,7 @@ from analysis.report_images import figure_uri, png_file_uri  # noqa: E402
 from fmu.paths import checkout_root  # noqa: E402
 from pipeline.cosim import figures  # noqa: E402
 from pipeline.cosim.runfiles import write_json  # noqa: E402
-from pipeline.manifest import STEPS, folder, status  # noqa: E402
+from pipeline.manifest import ABLATION_STEPS, STEPS, folder, status  # noqa: E402
 from pipeline.run.files import atomic_write_text, read_json  # noqa: E402
 from pipeline.study.cost import formula  # noqa: E402
 from pipeline.study.experiment import Cost  # noqa: E402
@@ -272,7 +272,11 @@ def build_report(run_dir: Path, out_dir: Path, results_path: Path) -> dict:
         metrics={"header": ["metric", *RUNS.values()], "rows": metric_rows},
         cost_note=cost_note,
         replication=report_replication.context(run_dir),
-        subject=report_subject.context(steps["fit_human"], report_replication.reading_values(run_dir)),
+        subject=report_subject.context(
+            steps["fit_human"],
+            {option: steps[name] for option, name in ABLATION_STEPS.items()},
+            report_replication.reading_values(run_dir),
+        ),
         animation=report_animation.context(run_dir, Path(fmu_input["path"])),
         optimizers=report_optimizers.context(run_dir),
         fig3=figure_uri(fig3),
@@ -320,7 +324,9 @@ def build_report(run_dir: Path, out_dir: Path, results_path: Path) -> dict:
             for label, r in optimizations.items()
         },
         "replication": report_replication.results(run_dir),
-        "human_fit": report_subject.results(steps["fit_human"]),
+        "human_fit": report_subject.results(
+            steps["fit_human"], {option: steps[name] for option, name in ABLATION_STEPS.items()}
+        ),
         "optimizers": report_optimizers.results(run_dir),
         "frequency_response": frequency.results,
         "wall_times_s": step_times | {"report (s)": time.perf_counter() - started},

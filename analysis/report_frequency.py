@@ -151,7 +151,7 @@ def run_frequency(
 
     The parameters: a file (``params_path``), the study's own values (``study_values``: "hilts" or "pso",
     Tables 1-2), or the design's defaults; ``reading`` replaces the experiment's reading. ``subject``: a
-    folder of ``python -m analysis fit-human``, whose fitted network unknowns and free parameters are run
+    folder of ``python -m analysis fit-human``, whose fitted design values and free parameters are run
     (its out-of-sample checks).
     """
     started = time.perf_counter()
@@ -167,16 +167,9 @@ def run_frequency(
         if reading is not None:
             experiment = with_reading(experiment, reading)
     if subject is not None:
-        from pipeline.replication.evaluate import with_values
+        from analysis.humanfit import load_subject
 
-        fitted = json.loads((Path(subject) / "fit.json").read_text())
-        if fitted["reading"] != experiment.reading:
-            raise ValueError(
-                f"--subject {subject} was fitted under the reading {fitted['reading']!r}, this analysis runs "
-                f"{experiment.reading!r}"
-            )
-        experiment = with_values(experiment, fitted["network_unknowns"])
-        params_path = Path(subject) / "best_params.json"
+        experiment, params_path = load_subject(Path(subject), experiment)
     changes = {"amplitudes_deg": tuple(amplitudes_deg or ()), "cycles": cycles}
     protocol = protocol.replace(**{k: v for k, v in changes.items() if v})
     with OutputFolder(out, "frequency", force=force) as folder:

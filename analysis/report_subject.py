@@ -1,12 +1,13 @@
 """What the report's section "The SNS as a subject" shows: the fit to people's sway responses
-(``python -m analysis fit-human``, analysis.humanfit) read from its folder. Its out-of-sample checks (the
-profile's whole protocol on the fitted subject) are the frequency section's "fitted to people" design."""
+(``python -m analysis fit-human``, analysis.humanfit) read from its folder, and the ablation (the same fit
+with each option off, one folder each). Its out-of-sample checks (the profile's whole protocol on the
+fitted subject) are the frequency section's "fitted to people" design."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from analysis.humanfit import TONIC_LIMIT_PERCENT
+from analysis.humanfit import OPTION_PARAMETERS, TONIC_LIMIT_PERCENT
 from pipeline.run.files import read_json
 from pipeline.study.balance import STUDY_PSO
 
@@ -15,11 +16,42 @@ def _read(path: Path) -> dict:
     return read_json(path, ValueError, "run python -m analysis fit-human first")
 
 
-def context(fit_dir: Path, reading_values: dict) -> dict:
-    """The fit's in-sample figures, its fitted values beside the reading's and the study's."""
+def _inside(fit: dict, key: str) -> list[str]:
+    return [f"{c[key]}/{c['n_bands']}" for c in fit["conditions"].values()]
+
+
+def ablation(fit: dict, without: dict[str, Path]) -> list[list[str]]:
+    """One row per option: the fit without it, per condition inside +-1 SD (and +-2 SD), its cost, and the
+    bands inside +-1 SD that the option buys (the full fit's count minus this one's, summed over the
+    conditions)."""
+    full = sum(c["both_inside_1sd"] for c in fit["conditions"].values())
+    rows = [["all options", *_inside(fit, "both_inside_1sd"), *_inside(fit, "both_inside"),
+             f"{fit['cost']:.4g}", "–"]]  # fmt: skip
+    for option, folder in without.items():
+        other = _read(folder / "fit.json")
+        if option in other["options"]:
+            raise ValueError(f"{folder / 'fit.json'} is not a fit without {option}: its options are {other['options']}")
+        bought = full - sum(c["both_inside_1sd"] for c in other["conditions"].values())
+        rows.append([f"without {option.replace('_', ' ')}", *_inside(other, "both_inside_1sd"),
+                     *_inside(other, "both_inside"), f"{other['cost']:.4g}", f"{bought:+d}"])  # fmt: skip
+    return rows
+
+
+def context(fit_dir: Path, without: dict[str, Path], reading_values: dict) -> dict:
+    """The fit's in-sample figures, its fitted values beside the reading's and the study's, and the
+    ablation (`without`: option -> the folder of the fit without it)."""
     fit = _read(fit_dir / "fit.json")
     tonic = fit["subject"].get("quiet_tonic_percent_fmax", {})
+    structure = {p.name: option for option, params in OPTION_PARAMETERS.items() for p in params}
     return {
+        "options": [o.replace("_", " ") for o in fit["options"]],
+        "ablation_header": [
+            "fit",
+            *(f"±{k} SD, {label}" for k in (1, 2) for label in fit["conditions"]),
+            "cost",
+            "bands bought",
+        ],
+        "ablation": ablation(fit, without),
         "fit": fit,
         "conditions": [
             [
@@ -35,7 +67,13 @@ def context(fit_dir: Path, reading_values: dict) -> dict:
         "tonic_limit": TONIC_LIMIT_PERCENT,
         "unknowns": [
             [name, f"{value:.4g}", f"{reading_values[name]:.4g}" if name in reading_values else "–"]
-            for name, value in fit["network_unknowns"].items()
+            for name, value in fit["design_values"].items()
+            if structure.get(name, "tonic_drive") == "tonic_drive"
+        ],
+        "structure": [
+            [name, structure[name].replace("_", " "), f"{value:.4g}"]
+            for name, value in fit["design_values"].items()
+            if structure.get(name, "tonic_drive") != "tonic_drive"
         ],
         "tonic_currents": [
             [name, f"{value:.4g}", f"{STUDY_PSO[name]:.4g}"]
@@ -45,13 +83,15 @@ def context(fit_dir: Path, reading_values: dict) -> dict:
     }
 
 
-def results(fit_dir: Path) -> dict:
-    """The fit's headline numbers for results.json."""
+def results(fit_dir: Path, without: dict[str, Path]) -> dict:
+    """The fit's headline numbers and the ablation's table for results.json."""
     fit = _read(fit_dir / "fit.json")
     return {
+        "ablation": ablation(fit, without),
         "cost": fit["cost"],
         "evaluations": fit["evaluations"],
         "conditions": fit["conditions"],
         "quiet_tonic_percent_fmax": fit["subject"].get("quiet_tonic_percent_fmax"),
-        "network_unknowns": fit["network_unknowns"],
+        "options": fit["options"],
+        "design_values": fit["design_values"],
     }

@@ -124,9 +124,10 @@ def _free_parameter_info(spec) -> dict[str, VariableInfo]:
 def controller_model(loop, free: np.ndarray, initial_inputs: np.ndarray) -> ControllerModel:
     """The variables of the controller of a ClosedLoop (its network and design), with the free-parameter
     values `free` and the inputs' start values `initial_inputs` (the plant's outputs at t = 0)."""
-    from pipeline.study.signals import PLANT_TO_SNS, SNS_TO_PLANT
+    from pipeline.study.signals import SNS_TO_PLANT, plant_to_sns
 
     net, sim = loop.network, loop.experiment.simulation
+    sensed = plant_to_sns(loop.design)
     spec = net.spec
     info = _free_parameter_info(spec)
     for p, value in zip(spec.free_parameters(), free, strict=True):
@@ -158,7 +159,7 @@ def controller_model(loop, free: np.ndarray, initial_inputs: np.ndarray) -> Cont
             f"voltage of the motor neuron {neuron}, drives the plant's {s.fmu_variable} (mV)",
             unit=s.unit,
         )
-    for s in PLANT_TO_SNS:
+    for s in sensed:
         unit_info = {"unit": s.unit}
         if s.unit == "rad":
             unit_info |= {"display_unit": "deg", "quantity": "Angle"}
@@ -171,7 +172,7 @@ def controller_model(loop, free: np.ndarray, initial_inputs: np.ndarray) -> Cont
         variables=info,
         discrete_states=[n.name + VOLTAGE_SUFFIX for n in neurons],
         discrete_start=[n.E_r for n in neurons],
-        inputs=[s.fmu_variable for s in PLANT_TO_SNS],
+        inputs=[s.fmu_variable for s in sensed],
         input_start=[float(v) for v in initial_inputs],
         parameters=[*spec.free_parameter_names(), SNS_STEP],
         parameter_values=[*map(float, free), sim.sns_step_ms],
@@ -181,10 +182,10 @@ def controller_model(loop, free: np.ndarray, initial_inputs: np.ndarray) -> Cont
 
 def controller_functions(loop) -> list[ca.Function]:
     """The CasADi functions sns_model.c calls, from the network's own equations and the signal map."""
-    from pipeline.study.signals import PLANT_OUTPUTS, PLANT_TO_SNS
+    from pipeline.study.signals import PLANT_OUTPUTS, plant_to_sns
 
     a, b = loop.input_map.A, loop.input_map.b
-    read = [PLANT_OUTPUTS.index(s.fmu_variable) for s in PLANT_TO_SNS]
+    read = [PLANT_OUTPUTS.index(s.fmu_variable) for s in plant_to_sns(loop.design)]
     unread = [j for j in range(len(PLANT_OUTPUTS)) if j not in read]
     if np.any(a[:, unread]):
         raise ValueError(
@@ -274,14 +275,14 @@ def build_controller_fmu(
     outputs at t = 0 the inputs' start values); free: the free-parameter vector (default: the design's).
     """
     from pipeline.cosim.master import ClosedLoop
-    from pipeline.study.signals import PLANT_OUTPUTS, PLANT_TO_SNS
+    from pipeline.study.signals import PLANT_OUTPUTS, plant_to_sns
 
     with ClosedLoop(plant_fmu, experiment, 1) as loop:
         spec = loop.network.spec
         free = spec.free_parameter_defaults() if free is None else np.asarray(free, dtype=float)
         loop.network.parameters(free)  # refuses values that make the network meaningless, naming them
         y0 = loop.plant.start(loop.start_values(), experiment.simulation.fmu_tolerance)[0]
-        initial_inputs = [y0[PLANT_OUTPUTS.index(s.fmu_variable)] for s in PLANT_TO_SNS]
+        initial_inputs = [y0[PLANT_OUTPUTS.index(s.fmu_variable)] for s in plant_to_sns(loop.design)]
         model = controller_model(loop, free, initial_inputs)
         functions = controller_functions(loop)
         extra = controller_info(loop, model)

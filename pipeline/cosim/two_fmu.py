@@ -22,12 +22,12 @@ from fmu.runtime import LoadedFmu
 from pipeline.cosim.controller_fmu import SNS_STEP
 from pipeline.cosim.master import TRAJECTORY_COLUMNS, ClosedLoop, Trajectories, record_sample
 from pipeline.cosim.plant import PlantBatch
-from pipeline.study.signals import PLANT_OUTPUTS, PLANT_TO_SNS, SNS_TO_PLANT
+from pipeline.study.signals import PLANT_OUTPUTS, PLANT_TO_SNS, SNS_TO_PLANT, plant_to_sns
 
-#: the controller's inputs (plant outputs of the same names) and outputs (the plant's inputs)
+#: the controller's inputs (plant outputs of the same names) of the study's network, and its outputs (the
+#: plant's inputs); a design with the vestibular channel reads the body angle too (plant_to_sns)
 CONTROLLER_INPUTS = tuple(s.fmu_variable for s in PLANT_TO_SNS)
 CONTROLLER_OUTPUTS = tuple(s.fmu_variable for s in SNS_TO_PLANT)
-_READ = [PLANT_OUTPUTS.index(name) for name in CONTROLLER_INPUTS]
 
 
 def check_controller_matches(controller_fmu: Path, loop: ClosedLoop) -> None:
@@ -71,8 +71,10 @@ class TwoFmuClosedLoop(ClosedLoop):
                 f"{controller_fmu} is an FMI {self.controller_fmu.fmi_version}.0 FMU; the master "
                 "steps FMI 2.0 FMUs"
             )
+        self.controller_inputs = tuple(s.fmu_variable for s in plant_to_sns(self.design))
+        self._read = [PLANT_OUTPUTS.index(name) for name in self.controller_inputs]
         self.controllers = PlantBatch(
-            self.controller_fmu, n_sets, CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, role="controller"
+            self.controller_fmu, n_sets, self.controller_inputs, CONTROLLER_OUTPUTS, role="controller"
         )
 
     def run(self, free_parameters=None, plant_overrides=None, progress=None) -> Trajectories:
@@ -89,14 +91,14 @@ class TwoFmuClosedLoop(ClosedLoop):
             {
                 **dict(zip(names, map(float, state.free[i]), strict=True)),
                 SNS_STEP: sim.sns_step_ms,
-                **dict(zip(CONTROLLER_INPUTS, map(float, y[i, _READ]), strict=True)),
+                **dict(zip(self.controller_inputs, map(float, y[i, self._read]), strict=True)),
             }
             for i in range(self.n_sets)
         ]
         motor = self.controllers.start(start, sim.fmu_tolerance)
         record_sample(rec, 0, y, motor)
         for k in range(n_steps):
-            held = y[:, _READ]  # a copy: the plant's step overwrites y
+            held = y[:, self._read]  # a copy: the plant's step overwrites y
             y = self.plant.step(k * h_s, h_s, motor)
             motor = self.controllers.step(k * h_s, h_s, held)
             if (k + 1) % sim.record_every == 0:

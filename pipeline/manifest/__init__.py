@@ -32,6 +32,7 @@ from pathlib import Path
 from fmu.paths import PACKAGES_ROOT
 from pipeline.run.files import read_json
 from pipeline.run.provenance import file_sha256
+from pipeline.study.balance import HUMAN_FIT_OPTIONS
 from pipeline.study.profile import PROFILE_DIR
 
 #: the installed (or checked-out) project: the parent of the fmu, pipeline and analysis packages
@@ -118,6 +119,19 @@ def _simulation(name: str, *extra: str, after: tuple[str, ...] = ("check",)) -> 
     )  # fmt: skip
 
 
+def _fit_human(name: str, *extra: str) -> Step:
+    return Step(
+        name, name, "fit.json", "analysis",
+        (("fit-human", "--profile", "{profile}", "--fmu", "{driven}", *extra, "--force", "--out", "{out}"),),
+        ("analysis.humanfit",), fmus=("driven",), after=("check",),
+        products=("best_params.json", "fitted_subject.toml", "history.csv"),
+    )  # fmt: skip
+
+
+#: the ablation's fits: each option of the fit to people off in turn (step fit_human_without_<option>)
+ABLATION_STEPS = {option: f"fit_human_without_{option}" for option in HUMAN_FIT_OPTIONS}
+
+
 def _frequency(name: str, *extra: str, after: tuple[str, ...] = ("check",)) -> Step:
     return Step(
         name, name, "comparison.json", "analysis", ((*_FREQUENCY, *extra),), _FREQUENCY_ENTRY,
@@ -155,12 +169,8 @@ STEPS: tuple[Step, ...] = (
     _frequency("analysis_study", "--study-values", "pso"),
     # the SNS fitted to people's sway responses (80-state PRTS, 0.5 and 1 deg), then its out-of-sample
     # checks: the profile's whole protocol on the fitted subject
-    Step(
-        "fit_human", "fit_human", "fit.json", "analysis",
-        (("fit-human", "--profile", "{profile}", "--fmu", "{driven}", "--force", "--out", "{out}"),),
-        ("analysis.humanfit",), fmus=("driven",), after=("check",),
-        products=("best_params.json", "fitted_subject.toml", "history.csv"),
-    ),
+    _fit_human("fit_human"),
+    *(_fit_human(name, "--without", option) for option, name in ABLATION_STEPS.items()),
     _frequency("analysis_fitted", "--subject", "{run}/fit_human", after=("fit_human",)),
     Step(
         "replication", "replication", "scorecard.json", "pipeline",
@@ -195,8 +205,8 @@ STEPS: tuple[Step, ...] = (
           "--force"),),
         ("analysis.report",), profile=False,
         after=("passive", "fsa", "analysis_pre", "pso", "pso_coactivation", "analysis_post",
-               "analysis_study", "fit_human", "analysis_fitted", "network", "replication", "optimizers",
-               "screening"),
+               "analysis_study", "fit_human", *ABLATION_STEPS.values(), "analysis_fitted", "network",
+               "replication", "optimizers", "screening"),
     ),
 )  # fmt: skip
 BY_NAME = {s.name: s for s in STEPS}

@@ -339,6 +339,73 @@ def differentiation(
 
 
 @dataclass(frozen=True)
+class DelayChainDesign:
+    """A transport delay approximated by ``stages`` equal first-order neurons in series.
+
+    A network of non-spiking neurons has no element that holds a signal for a fixed time; a chain of N
+    low-pass stages of time constant T/N (unit transmissions between them) has the gamma (Erlang) impulse
+    response of mean T, whose phase ``-N atan(w T/N)`` approaches the pure delay's ``-w T`` from above as
+    N grows (4 stages of 30 ms: -42.7 deg at 1 Hz and -82.6 deg at 2 Hz against a 120 ms delay's -43.2 and
+    -86.4 deg; :meth:`phase_lag_deg`), with a gain that falls as ``(1 + (w T/N)^2)^(-N/2)``. Each stage's
+    time constant is ``C_m / D`` with D its total conductance, ``G_m + g u``: at a presynaptic activation u
+    it is shorter than T/N by the factor ``G_m / (G_m + g u)`` (about 10 % at u = 1 for a unit gain).
+
+    Attributes
+    ----------
+    C_m : float
+        Capacitance of every stage, nF (``tau = T/N``, times G_m).
+    G_m : float
+        Leak conductance of every stage, uS.
+    link : SynapseDesign
+        The unit transmission from each stage (and from the chain's input) to the next.
+    stages : int
+        Number of stages N.
+    """
+
+    C_m: float
+    G_m: float
+    link: SynapseDesign
+    stages: int
+
+    def phase_lag_deg(self, f_hz: float, u: float = 0.0) -> float:
+        """Phase of the chain's small-signal response at ``f_hz``, degrees (negative), every stage's
+        presynaptic activation at ``u`` (its time constant C_m / (G_m + g u))."""
+        tau_s = self.C_m / (self.G_m + self.link.g_max * u) / 1000.0
+        return -math.degrees(self.stages * math.atan(2 * math.pi * f_hz * tau_s))
+
+
+def delay_chain(
+    delay_ms: float,
+    stages: int,
+    *,
+    operating_mV: float | None = None,
+    R: float = R_MV,
+    G_m: float = 1.0,
+    delta_E_excitatory: float = DELTA_E_EXCITATORY,
+) -> DelayChainDesign:
+    """A transport delay of mean ``delay_ms`` as ``stages`` first-order neurons (``C_m = delay/stages G_m``).
+
+    Each link is a unit transmission exact at ``U_pre = operating_mV`` (default R, the FSA convention):
+    ``g = G_m R / (delta_E - operating_mV)``. A chain passes its operating point unchanged through every
+    stage, where a link exact only at 0 and R would move it (its hyperbola lies above the unit line
+    inside the range: 4 such stages raise 6.3 mV to 8.4 mV)."""
+    delay_ms = _positive("delay", delay_ms, "ms")
+    G_m = _positive("G_m", G_m, "uS")
+    R = _positive("operating range R", R, "mV")
+    if isinstance(stages, bool) or not isinstance(stages, int) or stages < 1:
+        raise DesignError(f"a delay chain needs a whole number of stages >= 1, got {stages!r}")
+    operating_mV = R if operating_mV is None else _finite("operating point", operating_mV)
+    if not 0 <= operating_mV <= R:
+        raise DesignError(f"a delay chain's operating point must lie in [0, R = {R}] mV, got {operating_mV!r}")
+    return DelayChainDesign(
+        C_m=delay_ms / stages * G_m,
+        G_m=G_m,
+        link=SynapseDesign(g_max=G_m * R / (delta_E_excitatory - operating_mV), delta_E=delta_E_excitatory),
+        stages=stages,
+    )
+
+
+@dataclass(frozen=True)
 class IntegratorDesign:
     """Two mutually inhibiting neurons that integrate an applied current.
 

@@ -220,6 +220,14 @@ WIRING_CHOICES: Mapping[str, tuple[str, ...]] = MappingProxyType(
 BALANCE_INPUTS = ("theta_now", "tension_cw", "tension_ccw")
 #: Outputs (named after the muscle they drive) -> motor (Sum) neuron.
 BALANCE_OUTPUTS = MappingProxyType({"motor_cw": "Sum_ccw", "motor_ccw": "Sum_cw"})
+#: The graviceptive input neuron of the vestibular channel (BalanceDesign.vestibular_gain > 0).
+VESTIBULAR_INPUT = "tilt_now"
+#: The options of the structure that human sway data need (BalanceDesign fields; all off in the study's
+#: network).
+STRUCTURE_OPTIONS = ("transport_delay", "slow_torque_feedback", "vestibular")
+#: The options of the fit to people (analysis.humanfit): the structure, and the motor neurons' tonic
+#: drive (sum_bias_nA) as a fitted value under the tonic-activation penalty.
+HUMAN_FIT_OPTIONS = STRUCTURE_OPTIONS + ("tonic_drive",)
 #: The three tonic gain neurons optimized in the study's first PSO stage.
 GAIN_NEURONS = ("Kp", "Kd", "Kt")
 #: The seven synapse groups optimized in the second stage (E_s and g_s each).
@@ -294,6 +302,36 @@ class BalanceDesign:
     free_parameters : mapping
         Values of the 17 free parameters (3 tonic currents, 7 groups x {E_s, g_max}); default: the
         study's Hilts values :data:`STUDY_HILTS`.
+
+    The structure that human sway data need (docs/analysis.md, "The SNS as a subject"). Each is off by
+    default, and the network is then exactly the study's:
+
+    transport_delay_ms : float
+        Mean of a sensorimotor transport delay after the motor (Sum) neurons, ms (0: none): a chain of
+        ``transport_delay_stages`` low-pass neurons (:func:`pipeline.sns.fsa.delay_chain`); the motor
+        outputs are the chain's last neurons. After the motor neurons, as in Peterka's model, where the
+        delay follows the PD + torque-feedback sum.
+    transport_delay_stages : int
+        Number of neurons in the delay chain.
+    slow_torque_tau_ms : float
+        Time constant of a slow torque-feedback path that no gain neuron shunts, ms (0: none; Peterka
+        and Pasma: 10-20 s): per half, a neuron low-passes the signed difference of the two sensed
+        tensions (the net torque's share of that half) and excites that half's error neuron (or the
+        other half's, with ``torque_feedback_sign = "negative"``).
+    slow_torque_gain : float
+        Transmission gain of that path onto the error neuron.
+    vestibular_gain : float
+        Weight of a graviceptive (vestibular) channel relative to the proprioceptive one (0: none): a
+        second input neuron senses the body-in-space angle with the ankle angle's transducer, its error
+        against theta_ref is added to the proprioceptive error (FSA addition, gains 1 and this).
+    reweighting_ratio : float
+        Sensory reweighting with the vestibular channel (1: none): the rectified conflict between the
+        two channels (|ankle angle - body-in-space angle|, the platform's tilt) is low-passed by a
+        neuron of time constant ``reweighting_tau_ms`` that shunts the proprioceptive error
+        (:func:`pipeline.sns.fsa.modulation`): at a conflict filling the operating range R, the
+        proprioceptive weight is scaled by this ratio, so the weight falls as the stimulus grows.
+    reweighting_tau_ms : float
+        Time constant of the conflict neuron, ms.
     """
 
     R: float = fsa.R_MV
@@ -320,6 +358,13 @@ class BalanceDesign:
     torque_feedback_target: str = "error"
     torque_feedback_sign: str = "positive"
     free_parameters: Mapping[str, float] = field(default_factory=lambda: dict(STUDY_HILTS))
+    transport_delay_ms: float = 0.0
+    transport_delay_stages: int = 4
+    slow_torque_tau_ms: float = 0.0
+    slow_torque_gain: float = 0.5
+    vestibular_gain: float = 0.0
+    reweighting_ratio: float = 1.0
+    reweighting_tau_ms: float = 3000.0
 
     def __post_init__(self):
         for name, allowed in WIRING_CHOICES.items():
@@ -367,6 +412,45 @@ class BalanceDesign:
             )
         check_free_parameters(list(self.free_parameters), list(self.free_parameters.values()))
         object.__setattr__(self, "free_parameters", dict(self.free_parameters))
+        for name in ("transport_delay_ms", "slow_torque_tau_ms", "vestibular_gain"):
+            if getattr(self, name) < 0:
+                raise SpecError(f"BalanceDesign.{name} must be >= 0 (0: off), got {getattr(self, name)!r}")
+        for name in ("slow_torque_gain", "reweighting_tau_ms"):
+            if not getattr(self, name) > 0:
+                raise SpecError(f"BalanceDesign.{name} must be positive, got {getattr(self, name)!r}")
+        if not 0 < self.reweighting_ratio <= 1:
+            raise SpecError(
+                f"BalanceDesign.reweighting_ratio = {self.reweighting_ratio!r}; expected a ratio in (0, 1] "
+                "(1: no reweighting)"
+            )
+        stages = self.transport_delay_stages
+        if not (float(stages).is_integer() and stages >= 1):
+            raise SpecError(f"BalanceDesign.transport_delay_stages must be a whole number >= 1, got {stages!r}")
+        object.__setattr__(self, "transport_delay_stages", int(stages))
+
+    @property
+    def structure(self) -> tuple[str, ...]:
+        """The options of the human-data structure that are on (:data:`STRUCTURE_OPTIONS` names)."""
+        on = {
+            "transport_delay": self.transport_delay_ms > 0,
+            "slow_torque_feedback": self.slow_torque_tau_ms > 0,
+            "vestibular": self.vestibular_gain > 0,
+        }
+        return tuple(name for name in STRUCTURE_OPTIONS if on.get(name))
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """The network's applied-current inputs, in column order: :data:`BALANCE_INPUTS`, then the
+        vestibular input when that channel is on."""
+        return BALANCE_INPUTS + ((VESTIBULAR_INPUT,) if self.vestibular_gain > 0 else ())
+
+    @property
+    def outputs(self) -> dict[str, str]:
+        """Output -> neuron: the motor neurons, or the delay chain's last neurons."""
+        if self.transport_delay_ms <= 0:
+            return dict(BALANCE_OUTPUTS)
+        last = f"transport{self.transport_delay_stages}"
+        return {out: f"{last}_{motor.removeprefix('Sum_')}" for out, motor in BALANCE_OUTPUTS.items()}
 
     def input_transducers(self) -> dict[str, tuple[float, float, str]]:
         """How each input neuron senses its signal: {input: (gain, offset, unit)}, applied current (nA) =
@@ -377,14 +461,17 @@ class BalanceDesign:
                 "BalanceDesign.tension_gain_nA_per_N is not set: pass tension_gain_for(T_max) with the "
                 "plant's T_max (the static tension at theta_max)"
             )
-        return {
-            "theta_now": (self.theta_gain_nA_per_deg, self.theta_center_nA, "deg"),
+        angle = (self.theta_gain_nA_per_deg, self.theta_center_nA, "deg")
+        transducers = {
+            "theta_now": angle,
             "tension_cw": (self.tension_gain_nA_per_N, 0.0, "N"),
             "tension_ccw": (self.tension_gain_nA_per_N, 0.0, "N"),
+            VESTIBULAR_INPUT: angle,  # body in space, sensed on the ankle angle's scale
         }
+        return {name: transducers[name] for name in self.input_names}
 
-    def input_currents(self, phi_deg, tension_cw_N, tension_ccw_N) -> np.ndarray:
-        """Applied currents (nA) for the inputs, shape (..., 3) in :data:`BALANCE_INPUTS` order.
+    def input_currents(self, phi_deg, tension_cw_N, tension_ccw_N, body_angle_deg=None) -> np.ndarray:
+        """Applied currents (nA) for the inputs, shape (..., n_inputs) in :attr:`input_names` order.
 
         Parameters
         ----------
@@ -392,11 +479,16 @@ class BalanceDesign:
             Ankle angle, degrees (positive = CCW = forward lean).
         tension_cw_N, tension_ccw_N : array_like
             Tensions of the CW (posterior) and CCW (anterior) muscles, N.
+        body_angle_deg : array_like, optional
+            Body-in-space angle, degrees: needed (only) with the vestibular channel.
         """
         transducers = self.input_transducers()
-        signals = np.broadcast_arrays(
-            np.asarray(phi_deg, float), np.asarray(tension_cw_N, float), np.asarray(tension_ccw_N, float)
-        )
+        sensed = [phi_deg, tension_cw_N, tension_ccw_N]
+        if VESTIBULAR_INPUT in transducers:
+            if body_angle_deg is None:
+                raise SpecError("the vestibular channel senses the body-in-space angle: pass body_angle_deg")
+            sensed.append(body_angle_deg)
+        signals = np.broadcast_arrays(*(np.asarray(v, float) for v in sensed))
         return np.stack(
             [
                 gain * signal + offset
@@ -454,6 +546,13 @@ def build_balance_network(design: BalanceDesign | None = None) -> NetworkSpec:
         delta_E_inhibitory=d.delta_E_inhibitory,
     )
     add_p, add_d = fsa.addition([d.sum_gain_p, d.sum_gain_d], R=R, G_m_post=G_m, delta_E=d.delta_E_excitatory)
+    difference = fsa.subtraction(  # unit-gain differences of the conflict and slow torque paths
+        1.0,
+        R=R,
+        G_m_post=G_m,
+        delta_E_excitatory=d.delta_E_excitatory,
+        delta_E_inhibitory=d.delta_E_inhibitory,
+    )
 
     disinhibition = d.gain_wiring == "disinhibition"
     per_half_differentiator = d.differentiator_input == "error"
@@ -461,9 +560,29 @@ def build_balance_network(design: BalanceDesign | None = None) -> NetworkSpec:
     other = {"ccw": "cw", "cw": "ccw"}
     halves = ("ccw", "cw")
 
+    vestibular = d.vestibular_gain > 0
+    reweighting = vestibular and d.reweighting_ratio < 1
+    slow_torque = d.slow_torque_tau_ms > 0
+    delay = (  # exact at the motor neurons' idle voltage, which the chain then passes unchanged
+        fsa.delay_chain(
+            d.transport_delay_ms,
+            d.transport_delay_stages,
+            operating_mV=min(d.sum_bias_nA / G_m, R),
+            R=R,
+            G_m=G_m,
+            delta_E_excitatory=d.delta_E_excitatory,
+        )
+        if d.transport_delay_ms > 0
+        else None
+    )
+
     # Shared neurons.
     neuron("theta_now")
+    if vestibular:
+        neuron(VESTIBULAR_INPUT)
     neuron("theta_ref", I_tonic=d.theta_center_nA)
+    if reweighting:
+        neuron("conflict", C_m=d.reweighting_tau_ms * G_m)
     for gain in GAIN_NEURONS:
         neuron(gain, I_tonic=fp[f"{gain}.I_tonic"])
         if disinhibition:
@@ -480,6 +599,15 @@ def build_balance_network(design: BalanceDesign | None = None) -> NetworkSpec:
         neuron(sensed[x])
         neuron(f"delay_{x}", C_m=d.tau_delay_ms * G_m)
         neuron(f"Sum_{x}", I_tonic=d.sum_bias_nA)
+        if vestibular:
+            for role in ("prop", "vest"):
+                neuron(f"{role}_{x}")
+        if reweighting:
+            neuron(f"conf_{x}")
+        if slow_torque:
+            neuron(f"slowT_{x}", C_m=d.slow_torque_tau_ms * G_m)
+        for k in range(1, delay.stages + 1) if delay else ():
+            neuron(f"transport{k}_{x}", C_m=delay.C_m)
 
     numbers = {  # study synapse numbers, CCW half / CW half
         "Kp_exc": {"ccw": (5,), "cw": (22,)},
@@ -496,11 +624,37 @@ def build_balance_network(design: BalanceDesign | None = None) -> NetworkSpec:
     def grouped(group, pre, post, design, nums=()):
         members[group].append(b.synapse(pre, post, design, study_numbers=nums))
 
-    # Errors: err_ccw = (theta_now - theta_ref)+, err_cw = (theta_ref - theta_now)+.
-    b.synapse("theta_now", "err_ccw", sub[0])
-    b.synapse("theta_ref", "err_ccw", sub[1])
-    b.synapse("theta_ref", "err_cw", sub[0])
-    b.synapse("theta_now", "err_cw", sub[1])
+    # Errors: err_ccw = (theta_now - theta_ref)+, err_cw = (theta_ref - theta_now)+. With the vestibular
+    # channel these are the proprioceptive errors prop_x, added to the graviceptive ones vest_x.
+    proprioceptive = "prop" if vestibular else "err"
+    b.synapse("theta_now", f"{proprioceptive}_ccw", sub[0])
+    b.synapse("theta_ref", f"{proprioceptive}_ccw", sub[1])
+    b.synapse("theta_ref", f"{proprioceptive}_cw", sub[0])
+    b.synapse("theta_now", f"{proprioceptive}_cw", sub[1])
+    if vestibular:
+        b.synapse(VESTIBULAR_INPUT, "vest_ccw", sub[0])
+        b.synapse("theta_ref", "vest_ccw", sub[1])
+        b.synapse("theta_ref", "vest_cw", sub[0])
+        b.synapse(VESTIBULAR_INPUT, "vest_cw", sub[1])
+        add_prop, add_vest = fsa.addition(
+            [1.0, d.vestibular_gain], R=R, G_m_post=G_m, delta_E=d.delta_E_excitatory
+        )
+        for x in halves:
+            b.synapse(f"prop_{x}", f"err_{x}", add_prop)
+            b.synapse(f"vest_{x}", f"err_{x}", add_vest)
+    if reweighting:
+        # The conflict |theta_now - tilt_now| (the platform's tilt), rectified per side, summed and
+        # low-passed by the conflict neuron, which shunts (divides) the proprioceptive errors.
+        b.synapse("theta_now", "conf_ccw", difference[0])
+        b.synapse(VESTIBULAR_INPUT, "conf_ccw", difference[1])
+        b.synapse(VESTIBULAR_INPUT, "conf_cw", difference[0])
+        b.synapse("theta_now", "conf_cw", difference[1])
+        to_conflict = fsa.addition([1.0, 1.0], R=R, G_m_post=G_m, delta_E=d.delta_E_excitatory)
+        for x, design in zip(halves, to_conflict, strict=True):
+            b.synapse(f"conf_{x}", "conflict", design)
+        shunt = fsa.modulation(d.reweighting_ratio, G_m_post=G_m)
+        for x in halves:
+            b.synapse("conflict", f"prop_{x}", shunt)
     # Differentiator: fast and slow transmissions of the input, then rectified differences.
     if per_half_differentiator:  # each half's error, rising only
         for x in halves:
@@ -545,6 +699,16 @@ def build_balance_network(design: BalanceDesign | None = None) -> NetworkSpec:
         # Motor (Sum) neuron.
         b.synapse(f"KpE_{x}", f"Sum_{x}", add_p)
         b.synapse(f"KdE_{x}", f"Sum_{x}", add_d)
+        if slow_torque:
+            # (T_driven - T_other)+ of this half, low-passed; onto the error neuron the Kt path excites
+            b.synapse(sensed[x], f"slowT_{x}", difference[0])
+            b.synapse(sensed[other[x]], f"slowT_{x}", difference[1])
+            slow = fsa.transmission(d.slow_torque_gain, R=R, G_m_post=G_m, delta_E=d.delta_E_excitatory)
+            b.synapse(f"slowT_{x}", f"err_{excited}", slow)
+        previous = f"Sum_{x}"
+        for k in range(1, delay.stages + 1) if delay else ():
+            b.synapse(previous, f"transport{k}_{x}", delay.link)
+            previous = f"transport{k}_{x}"
 
     groups = [
         ParameterGroup(g, "neuron", (g,), ("I_tonic",), f"tonic stimulus of the {g} gain neuron (Table 1)")
@@ -560,8 +724,8 @@ def build_balance_network(design: BalanceDesign | None = None) -> NetworkSpec:
         for g in SYNAPSE_GROUPS
     ]
     return b.build(
-        inputs=BALANCE_INPUTS,
-        outputs=dict(BALANCE_OUTPUTS),
+        inputs=d.input_names,
+        outputs=d.outputs,
         groups=groups,
         metadata={
             "description": "McNeal & Hunt PD + torque-feedback balance SNS (reconstruction); see docs/sns.md",
@@ -582,8 +746,17 @@ def _halves(b: fsa.NetworkBuilder) -> dict[str, str]:
 
 
 def _layout(b: fsa.NetworkBuilder) -> dict[str, list[float]]:
-    """Diagram positions of the neurons this wiring has."""
-    return {n: _LAYOUT[n] for n in b.neuron_names()}
+    """Diagram positions of the neurons this wiring has (a delay chain's stages to the right of the motor
+    neurons)."""
+    positions = {}
+    for n in b.neuron_names():
+        if n.startswith("transport"):
+            stage, half = n.removeprefix("transport").split("_")
+            column, row = _LAYOUT[f"Sum_{half}"]
+            positions[n] = [column + 0.7 * int(stage), row]
+        else:
+            positions[n] = _LAYOUT[n]
+    return positions
 
 
 # Diagram positions (column, row): the CCW half on top, shared neurons in the middle, the CW half
@@ -619,6 +792,17 @@ _LAYOUT = {
     "tension_ccw": [0, 8],
     "delay_cw": [1, 8],
     "KtE_cw": [2, 8],
+    # the structure options (BalanceDesign.structure)
+    "slowT_ccw": [1, 0.8],
+    "slowT_cw": [1, 7.2],
+    "tilt_now": [0, 5.6],
+    "conflict": [0.7, 6.3],
+    "conf_ccw": [1.3, 1.6],
+    "conf_cw": [1.3, 6.4],
+    "prop_ccw": [2.3, 1.2],
+    "prop_cw": [2.3, 6.8],
+    "vest_ccw": [2.3, 0.4],
+    "vest_cw": [2.3, 7.6],
 }
 
 
@@ -660,6 +844,11 @@ def small_signal_gains(design: BalanceDesign | None = None) -> SmallSignalGains:
     torque-feedback products are silent at zero tension (checked).
     """
     d = BalanceDesign() if design is None else design
+    if d.structure:
+        raise SpecError(
+            f"small_signal_gains derives the study's network; this design adds {list(d.structure)} "
+            "(linearize the closed loop instead: python -m analysis linearize)"
+        )
     fp, R, G, E_r = d.free_parameters, d.R, d.G_m, d.E_rest
     exc_sub, inh_sub = fsa.subtraction(
         d.error_gain,

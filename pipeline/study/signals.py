@@ -17,7 +17,7 @@ from functools import cached_property
 import numpy as np
 
 from fmu.units import conversion_factor
-from pipeline.study.balance import BALANCE_INPUTS, BALANCE_OUTPUTS, BalanceDesign
+from pipeline.study.balance import BALANCE_INPUTS, BALANCE_OUTPUTS, VESTIBULAR_INPUT, BalanceDesign
 
 
 @dataclass(frozen=True)
@@ -36,6 +36,15 @@ PLANT_TO_SNS = (
     ),
     Signal("tension_cw", "tension_cw", "N", "tension_cw", "I = tension_gain_nA_per_N * T"),
     Signal("tension_ccw", "tension_ccw", "N", "tension_ccw", "I = tension_gain_nA_per_N * T"),
+)
+
+#: plant -> SNS with the vestibular channel (BalanceDesign.vestibular_gain > 0): the body-in-space angle
+VESTIBULAR = Signal(
+    "body_angle",
+    "body_angle",
+    "rad",
+    VESTIBULAR_INPUT,
+    "I = theta_center_nA + theta_gain_nA_per_deg * deg (body in space)",
 )
 
 #: SNS -> plant: the motor-neuron membrane voltages, passed through in mV
@@ -67,6 +76,13 @@ UNITS = {s.fmu_variable: s.unit for s in (*PLANT_TO_SNS, *RECORDED, *SNS_TO_PLAN
 
 assert tuple(s.sns_side for s in PLANT_TO_SNS) == BALANCE_INPUTS
 assert tuple(s.sns_side for s in SNS_TO_PLANT) == tuple(BALANCE_OUTPUTS)
+assert VESTIBULAR.fmu_variable in PLANT_OUTPUTS
+
+
+def plant_to_sns(design: BalanceDesign) -> tuple[Signal, ...]:
+    """The plant-to-SNS rows of a design, in the order of its inputs (the vestibular row when it has one)."""
+    rows = {s.sns_side: s for s in (*PLANT_TO_SNS, VESTIBULAR)}
+    return tuple(rows[name] for name in design.input_names)
 
 
 @dataclass(frozen=True)
@@ -107,8 +123,9 @@ def input_map(design: BalanceDesign) -> InputMap:
     """The design's plant-to-SNS map: each row's transducer gain (design units) times the conversion from
     the FMU's unit, and its offset."""
     transducers = design.input_transducers()
-    rows, a, b = [], np.zeros((len(PLANT_TO_SNS), len(PLANT_OUTPUTS))), np.zeros(len(PLANT_TO_SNS))
-    for i, s in enumerate(PLANT_TO_SNS):
+    signals = plant_to_sns(design)
+    rows, a, b = [], np.zeros((len(signals), len(PLANT_OUTPUTS))), np.zeros(len(signals))
+    for i, s in enumerate(signals):
         gain, offset, unit = transducers[s.sns_side]
         row = InputRow(s, gain * conversion_factor(s.unit, unit), offset)
         a[i, PLANT_OUTPUTS.index(s.fmu_variable)], b[i] = row.gain, row.offset

@@ -31,7 +31,7 @@ from fmu.units import parse_unit
 from pipeline.cosim.controller_fmu import IDENTIFIER as CONTROLLER_IDENTIFIER
 from pipeline.cosim.controller_fmu import SNS_STEP, build_controller_fmu
 from pipeline.study.readings import PLANT_PARAMETERS
-from pipeline.study.signals import PLANT_TO_SNS, RECORDED, SNS_TO_PLANT
+from pipeline.study.signals import RECORDED, SNS_TO_PLANT, plant_to_sns
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -220,15 +220,14 @@ def export_ssp(
         )
         plant_name = packaged_plant.name
         shutil.copyfile(packaged_plant, resources / plant_name)
+        sensed = plant_to_sns(experiment.balance_design())
         with LoadedFmu(resources / plant_name) as plant, LoadedFmu(built.path) as controller:
             plant_connectors = _connectors(
-                plant,
-                [s.fmu_variable for s in SNS_TO_PLANT]
-                + [s.fmu_variable for s in PLANT_TO_SNS]
-                + [s.fmu_variable for s in RECORDED],
+                plant,  # a plant output the SNS senses and the master records is one connector
+                list(dict.fromkeys(s.fmu_variable for s in (*SNS_TO_PLANT, *sensed, *RECORDED))),
             )
             controller_connectors = _connectors(
-                controller, [s.fmu_variable for s in PLANT_TO_SNS] + [s.fmu_variable for s in SNS_TO_PLANT]
+                controller, [s.fmu_variable for s in sensed] + [s.fmu_variable for s in SNS_TO_PLANT]
             )
             for c in controller_connectors:
                 peer = plant.variables[c.name]
@@ -252,7 +251,7 @@ def export_ssp(
                         f"controller parameters of the {design.name} design ({design.source})",
                     )
                 )
-        connections = [(PLANT, s.fmu_variable, CONTROLLER, s.fmu_variable) for s in PLANT_TO_SNS] + [
+        connections = [(PLANT, s.fmu_variable, CONTROLLER, s.fmu_variable) for s in sensed] + [
             (CONTROLLER, s.fmu_variable, PLANT, s.fmu_variable) for s in SNS_TO_PLANT
         ]
         annotation = {
