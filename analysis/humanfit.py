@@ -74,7 +74,9 @@ OPTION_PARAMETERS: dict[str, tuple[Unknown, ...]] = {
             low=10000.0,
             high=20000.0,
         ),
-        Unknown("slow_torque_gain", "design", "the path's gain onto the error neuron", "", low=0.05, high=4.0),
+        Unknown(
+            "slow_torque_gain", "design", "the path's gain onto the error neuron", "", low=0.05, high=4.0
+        ),
     ),
     "vestibular": (
         Unknown(

@@ -30,7 +30,9 @@ def ablation(fit: dict, without: dict[str, Path]) -> list[list[str]]:
     for option, folder in without.items():
         other = _read(folder / "fit.json")
         if option in other["options"]:
-            raise ValueError(f"{folder / 'fit.json'} is not a fit without {option}: its options are {other['options']}")
+            raise ValueError(
+                f"{folder / 'fit.json'} is not a fit without {option}: its options are {other['options']}"
+            )
         bought = full - sum(c["both_inside_1sd"] for c in other["conditions"].values())
         rows.append([f"without {option.replace('_', ' ')}", *_inside(other, "both_inside_1sd"),
                      *_inside(other, "both_inside"), f"{other['cost']:.4g}", f"{bought:+d}"])  # fmt: skip

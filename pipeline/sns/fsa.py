@@ -396,7 +396,9 @@ def delay_chain(
         raise DesignError(f"a delay chain needs a whole number of stages >= 1, got {stages!r}")
     operating_mV = R if operating_mV is None else _finite("operating point", operating_mV)
     if not 0 <= operating_mV <= R:
-        raise DesignError(f"a delay chain's operating point must lie in [0, R = {R}] mV, got {operating_mV!r}")
+        raise DesignError(
+            f"a delay chain's operating point must lie in [0, R = {R}] mV, got {operating_mV!r}"
+        )
     return DelayChainDesign(
         C_m=delay_ms / stages * G_m,
         G_m=G_m,

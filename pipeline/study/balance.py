@@ -425,7 +425,9 @@ class BalanceDesign:
             )
         stages = self.transport_delay_stages
         if not (float(stages).is_integer() and stages >= 1):
-            raise SpecError(f"BalanceDesign.transport_delay_stages must be a whole number >= 1, got {stages!r}")
+            raise SpecError(
+                f"BalanceDesign.transport_delay_stages must be a whole number >= 1, got {stages!r}"
+            )
         object.__setattr__(self, "transport_delay_stages", int(stages))
 
     @property

@@ -12,7 +12,7 @@ from analysis import humanfit
 from analysis.__main__ import main
 from analysis.frequency import FRFCurve
 from analysis.human import compare_with_human, load_human_frfs
-from pipeline.study.balance import STUDY_PSO
+from pipeline.study.balance import HUMAN_FIT_OPTIONS, STUDY_PSO
 from pipeline.study.experiment import load_experiment
 from pipeline.study.profile import load_profile
 
@@ -42,20 +42,41 @@ def test_tonic_tension_costs_only_above_the_limit():
     assert humanfit.tonic_penalty({"cw": 12.0, "ccw": 14.0}) == pytest.approx((4 + 16) / 4)
 
 
-def test_the_search_box_holds_every_free_parameter_and_the_network_unknowns():
+def test_the_search_box_holds_every_free_parameter_the_network_unknowns_and_the_options():
     experiment = load_profile("paper").base_experiment
     start = humanfit.seed_values(experiment, dict(STUDY_PSO))
     problem = humanfit.fit_problem(experiment, start)
     assert problem.names[:17] == tuple(start)
-    assert set(problem.names[17:]) == {u.name for u in humanfit.FITTED_UNKNOWNS}
+    options = [p.name for params in humanfit.OPTION_PARAMETERS.values() for p in params]
+    assert set(problem.names[17:]) == {u.name for u in humanfit.FITTED_UNKNOWNS} | set(options)
+    assert "sum_bias_nA" in options and problem.context["options"] == list(HUMAN_FIT_OPTIONS)
     assert np.all(problem.lower <= problem.seed) and np.all(problem.seed <= problem.upper)
     i = problem.names.index("Kd.I_tonic")
     assert (problem.lower[i], problem.upper[i]) == pytest.approx((0.05 * 4.2, 2 * 4.2))
-    free, unknowns = humanfit.split(problem.names, problem.seed)
+    # a structure the design has off starts mid-range: the delay within people's 0.1-0.15 s
+    j = problem.names.index("transport_delay_ms")
+    assert (problem.lower[j], problem.seed[j], problem.upper[j]) == (100.0, 125.0, 150.0)
+    free, values = humanfit.split(problem.names, problem.seed)
     assert (
-        free == start
-        and unknowns["theta_gain_nA_per_deg"] == experiment.balance_design().theta_gain_nA_per_deg
+        free == start and values["theta_gain_nA_per_deg"] == experiment.balance_design().theta_gain_nA_per_deg
     )
+    subject = humanfit.subject_of(experiment, values).balance_design()
+    assert subject.structure == ("transport_delay", "slow_torque_feedback", "vestibular")
+
+
+@pytest.mark.parametrize("option", HUMAN_FIT_OPTIONS)
+def test_a_fit_without_an_option_leaves_its_values_at_the_designs(option):
+    experiment = load_profile("paper").base_experiment
+    start = humanfit.seed_values(experiment, dict(STUDY_PSO))
+    others = tuple(o for o in HUMAN_FIT_OPTIONS if o != option)
+    problem = humanfit.fit_problem(experiment, start, options=others)
+    dropped = {p.name for p in humanfit.OPTION_PARAMETERS[option]}
+    assert not dropped & set(problem.names) and problem.context["options"] == list(others)
+    _, values = humanfit.split(problem.names, problem.seed)
+    design = humanfit.subject_of(experiment, values).balance_design()
+    assert option not in design.structure
+    with pytest.raises(ValueError, match="unknown fit option"):
+        humanfit.fit_problem(experiment, start, options=("vision",))
 
 
 def test_the_fitted_subject_file_is_an_experiment_with_the_fitted_values(tmp_path):
@@ -87,5 +108,35 @@ def test_a_tiny_fit_writes_its_subject_and_a_resumed_fit_ends_where_an_uninterru
     assert set(ours["conditions"]) == {"prts80_0.5deg", "prts80_1deg"}
     assert json.loads((straight / "best_params.json").read_text()) == theirs["free_parameters"]
     assert load_experiment(straight / "fitted_subject.toml").design["theta_gain_nA_per_deg"] == pytest.approx(
-        theirs["network_unknowns"]["theta_gain_nA_per_deg"]
+        theirs["design_values"]["theta_gain_nA_per_deg"]
     )
+    assert theirs["options"] == list(HUMAN_FIT_OPTIONS)
+    # the subject runs with its fitted structure: the fitted delay is in its experiment file
+    assert load_experiment(
+        straight / "fitted_subject.toml"
+    ).balance_design().transport_delay_ms == pytest.approx(theirs["design_values"]["transport_delay_ms"])
+
+
+def test_the_ablation_table_counts_the_bands_each_option_buys_and_refuses_a_wrong_folder(tmp_path):
+    from analysis.report_subject import ablation
+
+    def fit(options, inside, cost):
+        conditions = {
+            label: {"both_inside_1sd": k, "both_inside": k + 1, "n_bands": 11}
+            for label, k in zip(("prts80_0.5deg", "prts80_1deg"), inside, strict=True)
+        }
+        return {"options": list(options), "conditions": conditions, "cost": cost}
+
+    full = fit(HUMAN_FIT_OPTIONS, (9, 7), 1.5)
+    folders = {}
+    for option, inside in zip(HUMAN_FIT_OPTIONS, ((3, 2), (8, 7), (6, 4), (9, 8)), strict=True):
+        folders[option] = tmp_path / option
+        folders[option].mkdir()
+        others = [o for o in HUMAN_FIT_OPTIONS if o != option]
+        (folders[option] / "fit.json").write_text(json.dumps(fit(others, inside, 3.0)))
+    rows = ablation(full, folders)
+    assert rows[0][:3] == ["all options", "9/11", "7/11"]
+    assert [r[-1] for r in rows[1:]] == ["+11", "+1", "+6", "-1"]
+    (folders["vestibular"] / "fit.json").write_text(json.dumps(full))
+    with pytest.raises(ValueError, match="not a fit without vestibular"):
+        ablation(full, folders)

@@ -63,3 +63,44 @@ def test_simulate_steps_the_controller_fmu(plant_fmu, controller_fmu, tmp_path):
     fmus = json.loads((tmp_path / "fmus" / "summary.json").read_text())
     assert fmus["cost"] == pytest.approx(python["cost"], rel=1e-9)
     assert fmus["provenance"]["inputs"]["controller_fmu"]
+
+
+def test_a_network_with_the_human_structure_runs_alike_on_every_path(plant_fmu, tmp_path):
+    """The delay chain, the slow torque path and the vestibular channel with reweighting (a fourth input,
+    the plant's body angle): the Python master, the compiled loop and the controller FMU agree."""
+    from pipeline.cosim.compiled import CompiledClosedLoop
+    from pipeline.cosim.master import ClosedLoop
+
+    structure = {
+        "transport_delay_ms": 120.0,
+        "slow_torque_tau_ms": 12000.0,
+        "slow_torque_gain": 1.0,
+        "vestibular_gain": 1.0,
+        "reweighting_ratio": 0.3,
+        "reweighting_tau_ms": 500.0,
+        "theta_gain_nA_per_deg": 0.7,
+    }
+    base = load_experiment("fsa")
+    x = experiment_from_dict(
+        {
+            "experiment": {"duration_s": 3.0},
+            "cost": {"window_start_s": 1.0, "window_end_s": 3.0},
+            "initial": {"body_angle_deg": 2.0},
+            "design": structure,
+        },
+        "structured",
+        "<test>",
+    )
+    built = build_controller_fmu(x, tmp_path, plant_fmu)
+    with TwoFmuClosedLoop(plant_fmu, built.path, x) as loop:
+        assert loop.controller_inputs == ("ankle_angle", "tension_cw", "tension_ccw", "body_angle")
+        two = loop.run().run(0)
+    with ClosedLoop(plant_fmu, x) as loop:
+        python = loop.run().run(0)
+    with CompiledClosedLoop(plant_fmu, x, 1) as loop:
+        compiled = loop.run(np.atleast_2d(loop.network.spec.free_parameter_defaults())).run(0)
+    assert np.ptp(python["body_angle_deg"]) > 0.1  # it moves: the comparison has teeth
+    for other in (two, compiled):
+        np.testing.assert_allclose(other["body_angle_deg"], python["body_angle_deg"], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(other["tension_cw_N"], python["tension_cw_N"], rtol=0, atol=1e-6)
+    assert base.design == {}  # the fsa experiment itself has none of it
