@@ -4,6 +4,8 @@
                                  [--experiment fsa | --profile quick] [--amplitudes-deg 0.5 1 2]
                                  [--cycles 6] [--fmu DRIVEN.fmu] --out DIR
     python -m analysis bench [--full] [--out build/bench/results.json]
+    python -m analysis fit-human --profile paper [--without OPTION] --out DIR
+    python -m analysis score-subject --profile paper --subject FIT_DIR --out DIR
     python -m analysis report --run-dir build/pipeline/quick --out build/pipeline/quick/report
                               --results build/pipeline/quick/results.json
 
@@ -47,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
         "--subject",
         type=Path,
         metavar="FIT_DIR",
-        help="a fitted subject (a folder of fit-human): its network unknowns and free parameters",
+        help="a fitted subject (a folder of fit-human): its fitted design values and free parameters",
     )
     values.add_argument(
         "--study-values",
@@ -80,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     bench.register(sub)
     humanfit.register(sub)
     args = parser.parse_args(argv)
-    if args.command in ("bench", "fit-human"):
+    if args.command in ("bench", "fit-human", "score-subject"):
         return run_command(args.func, args)
     if args.command == "report":
         return run_command(_report, args)

@@ -275,6 +275,7 @@ def build_report(run_dir: Path, out_dir: Path, results_path: Path) -> dict:
         subject=report_subject.context(
             steps["fit_human"],
             {option: steps[name] for option, name in ABLATION_STEPS.items()},
+            steps["sinusoid_fitted"],
             report_replication.reading_values(run_dir),
         ),
         animation=report_animation.context(run_dir, Path(fmu_input["path"])),
@@ -325,7 +326,9 @@ def build_report(run_dir: Path, out_dir: Path, results_path: Path) -> dict:
         },
         "replication": report_replication.results(run_dir),
         "human_fit": report_subject.results(
-            steps["fit_human"], {option: steps[name] for option, name in ABLATION_STEPS.items()}
+            steps["fit_human"],
+            {option: steps[name] for option, name in ABLATION_STEPS.items()},
+            steps["sinusoid_fitted"],
         ),
         "optimizers": report_optimizers.results(run_dir),
         "frequency_response": frequency.results,

@@ -39,9 +39,17 @@ def ablation(fit: dict, without: dict[str, Path]) -> list[list[str]]:
     return rows
 
 
-def context(fit_dir: Path, without: dict[str, Path], reading_values: dict) -> dict:
-    """The fit's in-sample figures, its fitted values beside the reading's and the study's, and the
-    ablation (`without`: option -> the folder of the fit without it)."""
+def sinusoid_rows(sinusoid_dir: Path) -> list[list[str]]:
+    """The fitted subject on the study's sinusoid (score-subject): the scorecard's rows 3 and 4."""
+    scored = _read(sinusoid_dir / "sinusoid.json")
+    return [
+        [c["quote"], c["metric"], c["value"], "PASS" if c["passed"] else "FAIL"] for c in scored["claims"]
+    ]
+
+
+def context(fit_dir: Path, without: dict[str, Path], sinusoid_dir: Path, reading_values: dict) -> dict:
+    """The fit's in-sample figures, its fitted values beside the reading's and the study's, the ablation
+    (`without`: option -> the folder of the fit without it) and the subject on the study's sinusoid."""
     fit = _read(fit_dir / "fit.json")
     tonic = fit["subject"].get("quiet_tonic_percent_fmax", {})
     structure = {p.name: option for option, params in OPTION_PARAMETERS.items() for p in params}
@@ -54,6 +62,7 @@ def context(fit_dir: Path, without: dict[str, Path], reading_values: dict) -> di
             "bands bought",
         ],
         "ablation": ablation(fit, without),
+        "sinusoid": sinusoid_rows(sinusoid_dir),
         "fit": fit,
         "conditions": [
             [
@@ -85,11 +94,12 @@ def context(fit_dir: Path, without: dict[str, Path], reading_values: dict) -> di
     }
 
 
-def results(fit_dir: Path, without: dict[str, Path]) -> dict:
-    """The fit's headline numbers and the ablation's table for results.json."""
+def results(fit_dir: Path, without: dict[str, Path], sinusoid_dir: Path) -> dict:
+    """The fit's headline numbers, the ablation's table and the study's sinusoid for results.json."""
     fit = _read(fit_dir / "fit.json")
     return {
         "ablation": ablation(fit, without),
+        "study_sinusoid": _read(sinusoid_dir / "sinusoid.json")["claims"],
         "cost": fit["cost"],
         "evaluations": fit["evaluations"],
         "conditions": fit["conditions"],

@@ -173,6 +173,12 @@ STEPS: tuple[Step, ...] = (
     *(_fit_human(name, "--without", option) for option, name in ABLATION_STEPS.items()),
     _frequency("analysis_fitted", "--subject", "{run}/fit_human", after=("fit_human",)),
     Step(
+        "sinusoid_fitted", "sinusoid_fitted", "sinusoid.json", "analysis",
+        (("score-subject", "--profile", "{profile}", "--subject", "{run}/fit_human", "--fmu", "{plant}",
+          "--force", "--out", "{out}"),),
+        ("analysis.humanfit",), fmus=("plant",), after=("fit_human",),
+    ),
+    Step(
         "replication", "replication", "scorecard.json", "pipeline",
         (("replicate", "--profile", "{profile}", "--fmu", "{plant}", "--opt", "{run}/opt",
           "--more-seeds", "{run}/seeds", "--force", "--out", "{out}"),),
@@ -205,7 +211,8 @@ STEPS: tuple[Step, ...] = (
           "--force"),),
         ("analysis.report",), profile=False,
         after=("passive", "fsa", "analysis_pre", "pso", "pso_coactivation", "analysis_post",
-               "analysis_study", "fit_human", *ABLATION_STEPS.values(), "analysis_fitted", "network",
+               "analysis_study", "fit_human", *ABLATION_STEPS.values(), "analysis_fitted", "sinusoid_fitted",
+               "network",
                "replication", "optimizers", "screening"),
     ),
 )  # fmt: skip

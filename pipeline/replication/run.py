@@ -18,7 +18,15 @@ import numpy as np
 from pipeline.cosim.compiled import CompiledClosedLoop
 from pipeline.cosim.master import TRAJECTORY_COLUMNS, ClosedLoop
 from pipeline.replication import heldout
-from pipeline.replication.scorecard import CONTROLLERS, Claim, PsoEvidence, RunEvidence, score_claims
+from pipeline.replication.scorecard import (
+    CONTROLLERS,
+    Claim,
+    PsoEvidence,
+    RunEvidence,
+    coactivation_claim,
+    score_claims,
+    tracking_claim,
+)
 from pipeline.replication.screening import reading_point
 from pipeline.study.balance import GAIN_NEURONS, STUDY_HILTS, STUDY_PSO
 from pipeline.study.experiment import Experiment
@@ -228,6 +236,16 @@ def replicate(experiment: Experiment, fmu_path: Path, optimizations: list[Path])
         "claims": claims,
         "held_out": held_out,
     }
+
+
+def score_design(experiment: Experiment, fmu_path: Path, free: np.ndarray) -> list[Claim]:
+    """Rows 3 and 4 of the scorecard (tracking and co-activation) for one design on the experiment's
+    sinusoid: how a design tuned to anything else (the fit to people) fares at the study's own task."""
+    window = (experiment.cost.window_start_s, experiment.cost.window_end_s)
+    with CompiledClosedLoop(fmu_path, experiment, 1) as loop:
+        (run,) = _run(loop, np.atleast_2d(free))
+    evidence = _evidence(*run)
+    return [tracking_claim(evidence, "fitted"), coactivation_claim(evidence, window, "fitted")]
 
 
 def _evidence(columns: dict, score: dict) -> RunEvidence:

@@ -139,42 +139,43 @@ def score_claims(
             },
         )
     )
-    lag = study.phase_lag_deg
-    claims.append(
-        Claim(
-            "pso_tracks",
-            "study_pso",
-            "the body tracks well with the platform ... the phase lag appears to show a delay "
-            "similar to that "
-            "seen in human balance control (line 4)",
-            f"RMS tracking error <= {TRACKING_RMS_MAX_DEG:g} deg; lag "
-            f"{LAG_RANGE_DEG[0]:g}-{LAG_RANGE_DEG[1]:g} "
-            "deg at the platform frequency (Peterka's model: about 16 deg)",
-            f"RMS {fmt(study.rms_tracking_error_deg)} deg, lag {fmt(lag)} deg",
-            study.rms_tracking_error_deg <= TRACKING_RMS_MAX_DEG
-            and LAG_RANGE_DEG[0] <= lag <= LAG_RANGE_DEG[1],
-            {"rms_tracking_error_deg": study.rms_tracking_error_deg, "phase_lag_deg": lag},
-        )
-    )
-    tensions = study.window(*window)
-    floors = {m: tension_floor(tensions[f"tension_{m}_N"]) for m in ("cw", "ccw")}
-    claims.append(
-        Claim(
-            "pso_coactivates",
-            "study_pso",
-            "keeping both muscles actuated throughout ... minimum muscle activation only fell to "
-            "about 20 % of "
-            "the peak (Fig. 4, Discussion)",
-            "each muscle's minimum tension over the cost window is "
-            f"{FLOOR_RANGE[0]:.0%}-{FLOOR_RANGE[1]:.0%} of "
-            "its peak",
-            f"CW {fmt(100 * floors['cw'])} %, CCW {fmt(100 * floors['ccw'])} %",
-            all(FLOOR_RANGE[0] <= f <= FLOOR_RANGE[1] for f in floors.values()),
-            {f"floor_{m}": f for m, f in floors.items()},
-        )
-    )
+    claims.append(tracking_claim(study))
+    claims.append(coactivation_claim(study, window))
     claims.append(_direction_claim(our_pso, study.cost))
     return claims
+
+
+def tracking_claim(run: RunEvidence, subject: str = "study_pso") -> Claim:
+    """Row 3 on a run of the study's sinusoid: its RMS tracking error and phase lag."""
+    lag = run.phase_lag_deg
+    return Claim(
+        "pso_tracks",
+        subject,
+        "the body tracks well with the platform ... the phase lag appears to show a delay similar to that "
+        "seen in human balance control (line 4)",
+        f"RMS tracking error <= {TRACKING_RMS_MAX_DEG:g} deg; lag {LAG_RANGE_DEG[0]:g}-{LAG_RANGE_DEG[1]:g} "
+        "deg at the platform frequency (Peterka's model: about 16 deg)",
+        f"RMS {fmt(run.rms_tracking_error_deg)} deg, lag {fmt(lag)} deg",
+        run.rms_tracking_error_deg <= TRACKING_RMS_MAX_DEG and LAG_RANGE_DEG[0] <= lag <= LAG_RANGE_DEG[1],
+        {"rms_tracking_error_deg": run.rms_tracking_error_deg, "phase_lag_deg": lag},
+    )
+
+
+def coactivation_claim(run: RunEvidence, window: tuple[float, float], subject: str = "study_pso") -> Claim:
+    """Row 4 on a run of the study's sinusoid: each muscle's tension floor over the cost window."""
+    tensions = run.window(*window)
+    floors = {m: tension_floor(tensions[f"tension_{m}_N"]) for m in ("cw", "ccw")}
+    return Claim(
+        "pso_coactivates",
+        subject,
+        "keeping both muscles actuated throughout ... minimum muscle activation only fell to about 20 % of "
+        "the peak (Fig. 4, Discussion)",
+        f"each muscle's minimum tension over the cost window is {FLOOR_RANGE[0]:.0%}-{FLOOR_RANGE[1]:.0%} of "
+        "its peak",
+        f"CW {fmt(100 * floors['cw'])} %, CCW {fmt(100 * floors['ccw'])} %",
+        all(FLOOR_RANGE[0] <= f <= FLOOR_RANGE[1] for f in floors.values()),
+        {f"floor_{m}": f for m, f in floors.items()},
+    )
 
 
 def _direction_claim(our_pso: PsoEvidence | None, study_cost: float) -> Claim:

@@ -117,6 +117,25 @@ def test_a_tiny_fit_writes_its_subject_and_a_resumed_fit_ends_where_an_uninterru
     ).balance_design().transport_delay_ms == pytest.approx(theirs["design_values"]["transport_delay_ms"])
 
 
+def test_the_fitted_subject_is_scored_on_the_studys_sinusoid_out_of_sample(
+    plant_fmu, driven_plant_fmu, tmp_path
+):
+    fit_dir = tmp_path / "fit"
+    assert _fit(driven_plant_fmu, fit_dir, "--generations", "0") == 0
+    out = tmp_path / "sinusoid"
+    assert main(["score-subject", "--profile", "quick", "--subject", str(fit_dir), "--fmu", str(plant_fmu),
+                 "--out", str(out)]) == 0  # fmt: skip
+    scored = json.loads((out / "sinusoid.json").read_text())
+    assert [c["id"] for c in scored["claims"]] == ["pso_tracks", "pso_coactivates"]
+    fitted = json.loads((fit_dir / "fit.json").read_text())["design_values"]
+    assert scored["experiment"]["design"]["transport_delay_ms"] == fitted["transport_delay_ms"]
+    assert scored["experiment"]["platform"] == load_profile("quick").base_experiment.to_dict()["platform"]
+    rms = scored["claims"][0]["numbers"]["rms_tracking_error_deg"]
+    assert np.isfinite(rms) and scored["claims"][0]["passed"] == (
+        rms <= 0.5 and 5 <= scored["claims"][0]["numbers"]["phase_lag_deg"] <= 40
+    )
+
+
 def test_the_ablation_table_counts_the_bands_each_option_buys_and_refuses_a_wrong_folder(tmp_path):
     from analysis.report_subject import ablation
 
