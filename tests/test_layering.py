@@ -29,6 +29,9 @@ ROOMS = (
     ("pipeline.cosim",),
 )
 STEP_ROOM = len(ROOMS)
+#: the optimizers, side by side on what pipeline.optim's own modules hold for both (problem, settings,
+#: checkpoint, progress, history): neither imports the other, and the shared modules import neither
+OPTIMIZERS = ("pipeline.optim.pso", "pipeline.optim.cmaes")
 
 
 def layer(module: str) -> int:
@@ -74,6 +77,21 @@ def upward_imports(imports: Mapping[str, Iterable[str]]) -> list[str]:
     return found
 
 
+def _optimizer(module: str) -> str | None:
+    return next((o for o in OPTIMIZERS if module == o or module.startswith(o + ".")), None)
+
+
+def sideways_imports(imports: Mapping[str, Iterable[str]]) -> list[str]:
+    """Every import inside pipeline.optim of an optimizer by the other one or by the shared modules."""
+    found = []
+    for module, imported_modules in imports.items():
+        if module != "pipeline.optim" and module.startswith("pipeline.optim."):
+            for imported in sorted(imported_modules):
+                if _optimizer(imported) not in (None, _optimizer(module)):
+                    found.append(f"{module} imports {imported}")
+    return found
+
+
 def test_no_module_imports_a_layer_or_a_room_above_its_own():
     assert upward_imports({module: project_imports(path) for module, path in _modules().items()}) == []
 
@@ -94,6 +112,22 @@ def test_an_upward_import_is_caught(module, imported):
     assert len(upward_imports({module: [imported]})) == 1
 
 
+def test_neither_optimizer_imports_the_other():
+    assert sideways_imports({module: project_imports(path) for module, path in _modules().items()}) == []
+
+
+@pytest.mark.parametrize(
+    ("module", "imported"),
+    [
+        ("pipeline.optim.cmaes.strategy", "pipeline.optim.pso.result"),  # CMA-ES borrowing the PSO's
+        ("pipeline.optim.pso.swarm", "pipeline.optim.cmaes"),
+        ("pipeline.optim.history", "pipeline.optim.pso.config"),  # the shared code importing an optimizer
+    ],
+)
+def test_a_sideways_import_is_caught(module, imported):
+    assert len(sideways_imports({module: [imported]})) == 1
+
+
 @pytest.mark.parametrize(
     ("module", "imported"),
     [
@@ -110,3 +144,4 @@ def test_every_named_module_exists():
     modules = set(_modules())
     assert set(TOP) <= modules
     assert {package for packages in ROOMS for package in packages} <= modules
+    assert set(OPTIMIZERS) <= modules

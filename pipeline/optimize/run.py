@@ -28,9 +28,11 @@ import numpy as np
 from pipeline.cosim.master import ClosedLoop
 from pipeline.cosim.runfiles import read_sealed_json, write_json, write_sealed_json
 from pipeline.optim import cmaes, pso
-from pipeline.optim.pso import CheckpointMismatchError, convergence_epoch, subproblem
-from pipeline.optim.pso.config import fingerprint, identity_differences
-from pipeline.optim.pso.progress import EpochProgress
+from pipeline.optim.checkpoint import CheckpointMismatchError
+from pipeline.optim.config import fingerprint, identity_differences
+from pipeline.optim.problem import subproblem
+from pipeline.optim.progress import EpochProgress
+from pipeline.optim.pso import convergence_epoch
 from pipeline.optimize.swarm_evaluator import SwarmEvaluator
 from pipeline.run.files import atomic_write_text
 from pipeline.run.interrupt import Interrupted

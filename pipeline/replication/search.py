@@ -20,7 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import qmc
 
-from pipeline.optim.pso import Problem, PSOConfig, minimize
+from pipeline.optim.problem import Problem
+from pipeline.optim.pso import PSOConfig, minimize
 from pipeline.replication.evaluate import PointEvaluator
 from pipeline.study.readings import UNKNOWNS, Unknown
 

@@ -3,7 +3,7 @@
 import numpy as np
 
 from pipeline.optim.cmaes import CMAESConfig
-from pipeline.optim.pso import Problem
+from pipeline.optim.problem import Problem
 
 SHIFT = np.array([1.3, -0.7, 2.1, 0.4])
 """Where the shifted Rosenbrock function has its minimum 0 (the plain one's is at (1, ..., 1))."""

@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 from cmaes_cases import SHIFT, kill_test_run, rosenbrock_problem, shifted_rosenbrock, wavy
 
+from pipeline.optim.checkpoint import CheckpointError, CheckpointMismatchError, encode_envelope
 from pipeline.optim.cmaes import CMAESConfig, budget_epochs, default_population, load_checkpoint, minimize
-from pipeline.optim.pso import CheckpointError, CheckpointMismatchError, Problem
-from pipeline.optim.pso.checkpoint import encode_envelope
+from pipeline.optim.problem import Problem
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]

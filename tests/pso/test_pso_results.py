@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from pso_cases import BALANCE_NAMES, NormalizedDistance, balance_like_problem, wavy_batch
 
+from pipeline.optim.progress import EpochProgress, resolve_progress
 from pipeline.optim.pso import (
     HISTORY_COLUMNS,
     Problem,
@@ -19,7 +20,6 @@ from pipeline.optim.pso import (
     minimize,
     subproblem,
 )
-from pipeline.optim.pso.progress import EpochProgress, resolve_progress
 from pipeline.run.progress import format_duration
 
 

@@ -1,5 +1,6 @@
-"""CMA-ES beside the particle swarm: pycma's ask-and-tell on the same search problems, penalty,
-checkpoints and results as :mod:`pipeline.optim.pso`.
+"""CMA-ES beside the particle swarm: pycma's ask-and-tell on the optimizers' shared search problems,
+penalty, checkpoint envelope, progress and epoch records (:mod:`pipeline.optim`), as
+:mod:`pipeline.optim.pso`.
 
 Typical use::
 

@@ -1,4 +1,4 @@
-"""CMA-ES (pycma, ask-and-tell) on a :class:`pipeline.optim.pso.Problem`, with checkpoints that resume bit
+"""CMA-ES (pycma, ask-and-tell) on a :class:`pipeline.optim.problem.Problem`, with checkpoints that resume bit
 for bit.
 
 The strategy searches the problem's box scaled to the unit cube (every coordinate in units of its bound
@@ -17,7 +17,6 @@ uninterrupted run. An epoch is one generation; epoch 0 is the first.
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
 import os
@@ -26,19 +25,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.optim.pso.checkpoint import (
+from pipeline.optim.checkpoint import (
     CheckpointError,
-    CheckpointMismatchError,
-    check_resumable,
     decode_envelope,
     encode_envelope,
-    prepare_fresh,
+    resume_or_start,
 )
-from pipeline.optim.pso.config import _require_int, _require_real, fingerprint, identity_differences
-from pipeline.optim.pso.evaluate import PenalizedCosts
-from pipeline.optim.pso.problem import Problem, require_exact_keys, require_run_arguments
-from pipeline.optim.pso.progress import ProgressUpdate, resolve_progress
-from pipeline.optim.pso.result import EpochRecord, history_column, write_history_csv
+from pipeline.optim.config import SettingsDict, fingerprint, integer, optional, real, require_real
+from pipeline.optim.config import run_identity as _run_identity
+from pipeline.optim.evaluate import PenalizedCosts
+from pipeline.optim.history import EpochRecord, RunResult, verify_stored
+from pipeline.optim.problem import Problem, run_arguments
+from pipeline.optim.progress import epoch_hook
 from pipeline.run.files import atomic_write_bytes
 
 logger = logging.getLogger("pipeline.optim.cmaes")
@@ -64,8 +62,15 @@ def budget_epochs(evaluations: int, population: int) -> int:
     return epochs
 
 
+def _fraction(owner, name, value):
+    value = require_real(owner, name, value, positive=True)
+    if value > 1.0:
+        raise ValueError(f"{owner}.{name} must be a fraction of the bound width in (0, 1], got {value!r}")
+    return value
+
+
 @dataclass(frozen=True)
-class CMAESConfig:
+class CMAESConfig(SettingsDict):
     """Settings of one CMA-ES run.
 
     Parameters
@@ -82,7 +87,7 @@ class CMAESConfig:
     rng_seed : int
         Seed of the strategy's ``numpy.random.Generator`` (PCG64); >= 0.
     penalty : float
-        Cost of a candidate whose evaluation is not finite (as :class:`pipeline.optim.pso.PSOConfig.penalty`).
+        Cost of a candidate whose evaluation is not finite (as :attr:`pipeline.optim.pso.PSOConfig.penalty`).
     """
 
     population: int | None = None
@@ -92,40 +97,22 @@ class CMAESConfig:
     penalty: float = 1e6
 
     def __post_init__(self):
-        owner = "CMAESConfig"
-        set_ = object.__setattr__
-        if self.population is not None:
-            set_(self, "population", _require_int(owner, "population", self.population, 2))
-        set_(self, "n_epochs", _require_int(owner, "n_epochs", self.n_epochs, 0))
-        sigma = _require_real(owner, "sigma", self.sigma, positive=True)
-        if sigma > 1.0:
-            raise ValueError(f"{owner}.sigma must be a fraction of the bound width in (0, 1], got {sigma!r}")
-        set_(self, "sigma", sigma)
-        set_(self, "rng_seed", _require_int(owner, "rng_seed", self.rng_seed, 0))
-        set_(self, "penalty", _require_real(owner, "penalty", self.penalty, positive=True))
+        self.normalise(
+            ("population", optional(integer(2))),
+            ("n_epochs", integer(0)),
+            ("sigma", _fraction),
+            ("rng_seed", integer(0)),
+            ("penalty", real(positive=True)),
+        )
 
     def population_for(self, n_dims: int) -> int:
         return self.population if self.population is not None else default_population(n_dims)
-
-    def to_dict(self):
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_dict(cls, data):
-        fields = {f.name for f in dataclasses.fields(cls)}
-        if not isinstance(data, dict) or set(data) != fields:
-            got = sorted(data) if isinstance(data, dict) else type(data).__name__
-            raise ValueError(f"CMAESConfig.from_dict expects exactly the fields {sorted(fields)}, got {got}")
-        return cls(**data)
 
 
 def run_identity(problem: Problem, config: CMAESConfig) -> dict:
     """Everything that determines a run (``n_epochs`` excepted), as
     :func:`pipeline.optim.pso.config.run_identity` is for the PSO."""
-    identity = {"algorithm": "cmaes", "algorithm_version": ALGORITHM_VERSION}
-    identity.update(problem.to_dict())
-    identity.update({k: v for k, v in config.to_dict().items() if k != "n_epochs"})
-    return identity
+    return _run_identity({"algorithm": "cmaes", "algorithm_version": ALGORITHM_VERSION}, problem, config)
 
 
 @dataclass(frozen=True, eq=False)
@@ -163,10 +150,10 @@ _RESULT_KEYS = frozenset(
 
 
 @dataclass(frozen=True, eq=False)
-class CMAESResult:
+class CMAESResult(RunResult):
     """The strategy after ``epochs_completed`` epochs: the result of :func:`minimize` and a checkpoint's body.
 
-    ``history`` has one :class:`~pipeline.optim.pso.EpochRecord` per generation (best so far, mean cost,
+    ``history`` has one :class:`~pipeline.optim.history.EpochRecord` per generation (best so far, mean cost,
     spread
     of the candidates relative to the bound widths, penalized candidates); ``mean`` is the distribution's
     mean in problem coordinates and ``sigma`` its step size as a fraction of the bound widths; ``stop``
@@ -184,6 +171,8 @@ class CMAESResult:
     cma_version: str
     numpy_version: str
 
+    identity = staticmethod(run_identity)
+
     @property
     def n_evaluations(self) -> int:
         return sum(len(g.costs) for g in self.generations)
@@ -200,25 +189,9 @@ class CMAESResult:
     def best_cost(self) -> float:
         return self.history[-1].best_cost
 
-    @property
-    def best_params(self) -> dict:
-        return dict(zip(self.problem.names, self.best_position.tolist(), strict=True))
-
-    @property
-    def fingerprint(self) -> str:
-        return fingerprint(run_identity(self.problem, self.config))
-
-    def history_array(self, column):
-        """One history column as an array (as :meth:`pipeline.optim.pso.PSOResult.history_array`)."""
-        return history_column(self.history, column)
-
     def to_dict(self):
         return {
-            "problem": self.problem.to_dict(),
-            "config": self.config.to_dict(),
-            "fingerprint": self.fingerprint,
-            "epochs_completed": self.epochs_completed,
-            "best": {"cost": self.best_cost, "params": self.best_params},
+            **self.summary_dict({"cost": self.best_cost, "params": self.best_params}),
             "generations": [g.to_dict() for g in self.generations],
             "history": [r.to_dict() for r in self.history],
             "mean": self.mean.tolist(),
@@ -230,11 +203,8 @@ class CMAESResult:
 
     @classmethod
     def from_dict(cls, data):
-        require_exact_keys(data, _RESULT_KEYS, "CMAESResult.from_dict")
         result = cls(
-            problem=Problem.from_dict(data["problem"]),
-            config=CMAESConfig.from_dict(data["config"]),
-            epochs_completed=int(data["epochs_completed"]),
+            **cls.summary_fields(data, _RESULT_KEYS, CMAESConfig),
             generations=tuple(Generation.from_dict(g) for g in data["generations"]),
             history=tuple(EpochRecord.from_dict(r) for r in data["history"]),
             mean=np.array(data["mean"], dtype=float),
@@ -249,16 +219,8 @@ class CMAESResult:
                 f"{len(result.generations)} generations and {len(result.history)} history records for "
                 f"{result.epochs_completed} completed epochs; expected {n} of each"
             )
-        if data["fingerprint"] != result.fingerprint:
-            raise ValueError("stored fingerprint does not match the stored problem and configuration")
-        best = {"cost": result.best_cost, "params": result.best_params}
-        if data["best"] != best:
-            raise ValueError(f"stored best entry {data['best']!r} does not match the history ({best!r})")
+        verify_stored(data, result, {"cost": result.best_cost, "params": result.best_params}, "history")
         return result
-
-    def write_history_csv(self, path):
-        """The history as the PSO writes it (pipeline.optim.pso.result.write_history_csv)."""
-        write_history_csv(path, self.problem.names, self.history)
 
 
 class _Strategy:
@@ -401,30 +363,16 @@ def minimize(evaluate, problem, config=None, *, checkpoint=None, resume=False, p
     its replay does not reproduce it), and the result is bit-identical to an uninterrupted run.
     Returns a :class:`CMAESResult`.
     """
-    config = CMAESConfig() if config is None else config
-    require_run_arguments(problem, config, CMAESConfig, "pipeline.optim.cmaes.CMAESConfig", evaluate)
-    report = resolve_progress(progress)
-    path = None if checkpoint is None else os.fspath(checkpoint)
+    config, report, path = run_arguments(
+        problem, config, CMAESConfig, "pipeline.optim.cmaes.CMAESConfig", evaluate, progress, checkpoint
+    )
     strategy = _Strategy(problem, config, evaluate)
     started = time.perf_counter()
-    if resume:
-        check_resumable(path)
-        result, rng_state = load_checkpoint(path)
-        expected, found = run_identity(problem, config), run_identity(result.problem, result.config)
-        if expected != found:
-            raise CheckpointMismatchError(
-                f"checkpoint {path!r} belongs to a different run (fingerprint {fingerprint(found)[:12]}, "
-                f"this run {fingerprint(expected)[:12]}): {'; '.join(identity_differences(expected, found))}"
-            )
-        if result.epochs_completed > config.n_epochs:
-            raise CheckpointMismatchError(
-                f"checkpoint {path!r} has {result.epochs_completed} completed epochs, more than "
-                f"CMAESConfig.n_epochs = {config.n_epochs}"
-            )
-        strategy.replay(result, rng_state, f"checkpoint {path!r}")
+    loaded = resume_or_start(path, resume, load_checkpoint, run_identity, problem, config)
+    if loaded is not None:
+        strategy.replay(*loaded, f"checkpoint {path!r}")
         logger.info("CMA-ES resumed from %r after epoch %d of %d", path, strategy.epoch, config.n_epochs)
     else:
-        prepare_fresh(path)
         logger.info(
             "CMA-ES starting: population %d, %d parameters, %d epochs, fingerprint %s",
             config.population_for(problem.n_dims),
@@ -432,15 +380,9 @@ def minimize(evaluate, problem, config=None, *, checkpoint=None, resume=False, p
             config.n_epochs,
             fingerprint(run_identity(problem, config))[:12],
         )
-    first_epoch = strategy.epoch
-
-    def after_epoch():
-        if path is not None:
-            save_checkpoint(path, strategy.snapshot(), strategy.rng.bit_generator.state)
-        if report is not None:
-            record = strategy.history[-1]
-            done = record.epoch - first_epoch
-            report(ProgressUpdate.after(record, config.n_epochs, time.perf_counter() - started, done))
+    after_epoch = epoch_hook(
+        strategy, path, save_checkpoint, report, config.n_epochs, started, strategy.epoch
+    )
 
     while strategy.epoch < config.n_epochs and not strategy.stop:
         strategy.advance()

@@ -9,15 +9,19 @@ Typical use::
     result.best_params, result.best_cost
     result.write_history_csv("build/pso/stage1_history.csv")
 
-See ``docs/pso.md`` for the algorithm, the two variants, and the checkpoint format.
+See ``docs/pso.md`` for the algorithm, the two variants, and the checkpoint format. The problem, the
+evaluator, the progress, the epoch records and the checkpoint envelope are the optimizers' shared ones
+(:mod:`pipeline.optim`), named here too as the swarm's interface.
 """
 
-from pipeline.optim.pso.checkpoint import CheckpointError, CheckpointMismatchError, load_checkpoint
+from pipeline.optim.checkpoint import CheckpointError, CheckpointMismatchError
+from pipeline.optim.evaluate import ParticleEvaluator
+from pipeline.optim.history import HISTORY_COLUMNS, EpochRecord
+from pipeline.optim.problem import DEFAULT_BAND, Problem, SubProblem, band_bounds, subproblem
+from pipeline.optim.progress import EpochProgress, ProgressUpdate
+from pipeline.optim.pso.checkpoint import load_checkpoint
 from pipeline.optim.pso.config import STUDY_DECIMALS, VARIANTS, PSOConfig
-from pipeline.optim.pso.evaluate import ParticleEvaluator
-from pipeline.optim.pso.problem import DEFAULT_BAND, Problem, SubProblem, band_bounds, subproblem
-from pipeline.optim.pso.progress import EpochProgress, ProgressUpdate
-from pipeline.optim.pso.result import HISTORY_COLUMNS, EpochRecord, PSOResult
+from pipeline.optim.pso.result import PSOResult
 from pipeline.optim.pso.swarm import (
     CONVERGENCE_PATIENCE,
     CONVERGENCE_RTOL,

@@ -1,29 +1,19 @@
 """The particle swarm optimizer: initialization, the update rule (study eqs. 5-6), the epoch loop."""
 
 import logging
-import os
 import time
 
 import numpy as np
 
-from pipeline.optim.pso.checkpoint import (
-    CheckpointMismatchError,
-    check_resumable,
-    load_checkpoint,
-    prepare_fresh,
-    save_checkpoint,
-)
-from pipeline.optim.pso.config import (
-    STUDY_DECIMALS,
-    PSOConfig,
-    fingerprint,
-    identity_differences,
-    run_identity,
-)
-from pipeline.optim.pso.evaluate import PenalizedCosts
-from pipeline.optim.pso.problem import require_run_arguments
-from pipeline.optim.pso.progress import ProgressUpdate, resolve_progress
-from pipeline.optim.pso.result import EpochRecord, PSOResult
+from pipeline.optim.checkpoint import resume_or_start
+from pipeline.optim.config import fingerprint
+from pipeline.optim.evaluate import PenalizedCosts
+from pipeline.optim.history import EpochRecord
+from pipeline.optim.problem import run_arguments
+from pipeline.optim.progress import epoch_hook
+from pipeline.optim.pso.checkpoint import load_checkpoint, save_checkpoint
+from pipeline.optim.pso.config import STUDY_DECIMALS, PSOConfig, run_identity
+from pipeline.optim.pso.result import PSOResult
 
 logger = logging.getLogger("pipeline.optim.pso")
 
@@ -169,21 +159,7 @@ class _Swarm:
         )
 
 
-def _load_for_resume(path, problem, config):
-    result, rng_state = load_checkpoint(path)
-    expected = run_identity(problem, config)
-    found = run_identity(result.problem, result.config)
-    if expected != found:
-        diffs = "; ".join(identity_differences(expected, found))
-        raise CheckpointMismatchError(
-            f"checkpoint {path!r} belongs to a different run (fingerprint {fingerprint(found)[:12]}, "
-            f"this run {fingerprint(expected)[:12]}): {diffs}"
-        )
-    if result.epochs_completed > config.n_epochs:
-        raise CheckpointMismatchError(
-            f"checkpoint {path!r} has {result.epochs_completed} completed epochs, more than "
-            f"PSOConfig.n_epochs = {config.n_epochs}"
-        )
+def _warn_other_numpy(path, result):
     if result.numpy_version != np.__version__:
         logger.warning(
             "checkpoint %r was written with numpy %s, this is numpy %s: the continuation is only "
@@ -192,7 +168,6 @@ def _load_for_resume(path, problem, config):
             result.numpy_version,
             np.__version__,
         )
-    return result, rng_state
 
 
 def minimize(
@@ -241,22 +216,30 @@ def minimize(
     CheckpointError, CheckpointMismatchError
         The checkpoint is corrupted or truncated, or belongs to a different run.
     """
-    config = PSOConfig() if config is None else config
-    require_run_arguments(problem, config, PSOConfig, "pipeline.optim.pso.PSOConfig", evaluate)
-    if stop_when is not None and stop_when not in STOP_CRITERIA:
-        raise ValueError(f"stop_when must be None or one of {STOP_CRITERIA}, got {stop_when!r}")
-    report = resolve_progress(progress)
-    path = None if checkpoint is None else os.fspath(checkpoint)
+
+    def check_stop_when():
+        if stop_when is not None and stop_when not in STOP_CRITERIA:
+            raise ValueError(f"stop_when must be None or one of {STOP_CRITERIA}, got {stop_when!r}")
+
+    config, report, path = run_arguments(
+        problem,
+        config,
+        PSOConfig,
+        "pipeline.optim.pso.PSOConfig",
+        evaluate,
+        progress,
+        checkpoint,
+        check_stop_when,
+    )
     swarm = _Swarm(problem, config, evaluate)
     started = time.perf_counter()
 
-    if resume:
-        check_resumable(path)
-        result, rng_state = _load_for_resume(path, problem, config)
-        swarm.restore(result, rng_state)
+    loaded = resume_or_start(path, resume, load_checkpoint, run_identity, problem, config)
+    if loaded is not None:
+        _warn_other_numpy(path, loaded[0])
+        swarm.restore(*loaded)
         logger.info("PSO resumed from %r after epoch %d of %d", path, swarm.epoch, config.n_epochs)
     else:
-        prepare_fresh(path)
         logger.info(
             "PSO (%s) starting: %d particles, %d parameters, %d epochs, fingerprint %s",
             config.variant,
@@ -266,15 +249,9 @@ def minimize(
             fingerprint(run_identity(problem, config))[:12],
         )
         swarm.start()
-    first_epoch = swarm.epoch
-
-    def after_epoch():
-        if path is not None:
-            save_checkpoint(path, swarm.snapshot(), swarm.rng.bit_generator.state)
-        if report is not None:
-            record = swarm.history[-1]
-            done = record.epoch - first_epoch + (0 if resume else 1)
-            report(ProgressUpdate.after(record, config.n_epochs, time.perf_counter() - started, done))
+    # a fresh run's epoch 0 is timed too
+    timed_from = swarm.epoch - (0 if resume else 1)
+    after_epoch = epoch_hook(swarm, path, save_checkpoint, report, config.n_epochs, started, timed_from)
 
     if not resume:
         after_epoch()

@@ -1,11 +1,15 @@
-"""What a PSO run optimizes: named parameters, a seed position and box bounds; and the two-stage helper."""
+"""What an optimizer run (PSO or CMA-ES) searches: named parameters, a seed position and box bounds; the
+two-stage helper; and the checks of the arguments every optimizer's ``minimize`` takes."""
 
 import json
 import math
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from pipeline.optim.progress import resolve_progress
 
 DEFAULT_BAND = 0.2
 """Default half-width of the bounds around each seed value, as a fraction of that value (+/- 20 %)."""
@@ -87,12 +91,13 @@ def band_bounds(seed, band=DEFAULT_BAND, names=None):
 
 @dataclass(frozen=True, eq=False)
 class Problem:
-    """The search space of one PSO run.
+    """The search space of one optimizer run.
 
     Parameters
     ----------
     seed : array_like, shape (n,)
-        The seed solution (the FSA design); it becomes particle 0. Must lie inside the bounds.
+        The seed solution (the FSA design); it becomes particle 0 (the first CMA-ES candidate). Must lie
+        inside the bounds.
     lower, upper : array_like, shape (n,)
         Finite box bounds with ``lower < upper`` elementwise. Use :meth:`around` for the default band.
     names : sequence of str, optional
@@ -351,11 +356,20 @@ def require_exact_keys(data, keys, reader: str) -> None:
         raise ValueError(f"{reader} expects exactly the keys {sorted(keys)}, got {got}")
 
 
-def require_run_arguments(problem, config, config_type: type, config_name: str, evaluate) -> None:
-    """The arguments every optimizer's ``minimize`` takes: a Problem, its own settings, a cost function."""
+def run_arguments(
+    problem, config, config_type: type, config_name: str, evaluate, progress, checkpoint, more=None
+):
+    """The arguments every optimizer's ``minimize`` takes, checked: a Problem, its own settings (None: the
+    defaults, ``config_type()``), a cost function, then ``more()`` (the optimizer's own checks, if any), the
+    progress argument and the checkpoint's path. Returns ``(config, progress callback or None, path or
+    None)``."""
+    config = config_type() if config is None else config
     if not isinstance(problem, Problem):
         raise ValueError(f"problem must be a pipeline.optim.pso.Problem, got {type(problem).__name__}")
     if not isinstance(config, config_type):
         raise ValueError(f"config must be a {config_name}, got {type(config).__name__}")
     if not callable(evaluate):
         raise ValueError(f"evaluate must be callable, got {evaluate!r}")
+    if more is not None:
+        more()
+    return config, resolve_progress(progress), None if checkpoint is None else os.fspath(checkpoint)

@@ -14,6 +14,7 @@ import traceback
 
 import numpy as np
 
+# the logger the penalty warnings have always had (docs/pso.md), CMA-ES's candidates' too
 logger = logging.getLogger("pipeline.optim.pso")
 
 
