@@ -31,14 +31,18 @@ import scipy.stats
 
 from analysis.frequency import FRFCurve, band_curve
 from analysis.peterka import (
-    LITERATURE_SETS,
-    BodyParameters,
-    ControllerParameters,
     ExactResponse,
-    PeterkaModel,
     closed_loop_response,
     closed_loop_system,
+)
+from analysis.peterka_literature import (
+    LITERATURE_SETS,
     scaled_peterka_model,
+)
+from analysis.peterka_parameters import (
+    BodyParameters,
+    ControllerParameters,
+    PeterkaModel,
 )
 from analysis.stimulus import PRTS
 

@@ -38,11 +38,15 @@ from analysis.human import SOURCE, compare_with_human, load_human_frfs, matching
 from analysis.icfit import PARAMETERS, fit_independent_channel, normalized_parameters
 from analysis.linearize import NoOperatingPoint, linearize
 from analysis.peterka import (
+    closed_loop_frequency_response,
+)
+from analysis.peterka_literature import (
     LITERATURE_SETS,
+    scaled_peterka_model,
+)
+from analysis.peterka_parameters import (
     BodyParameters,
     PeterkaModel,
-    closed_loop_frequency_response,
-    scaled_peterka_model,
 )
 from analysis.protocol import ConditionResult, protocol_duration_s, run_protocol, stimulus_of
 from fmu.freshness import DEFAULT_DRIVEN_FMU, require_current_fmu

@@ -14,11 +14,15 @@ from analysis.frequency import (
     rms_phase_error_deg,
 )
 from analysis.peterka import (
-    OUTPUT_NAMES,
-    BodyParameters,
     closed_loop_frequency_response,
     closed_loop_system,
+)
+from analysis.peterka_literature import (
     scaled_peterka_model,
+)
+from analysis.peterka_parameters import (
+    OUTPUT_NAMES,
+    BodyParameters,
 )
 from analysis.stimulus import PRTS, SineSequence, harmonic_frequencies, multisine, sample_times
 

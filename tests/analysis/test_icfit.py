@@ -9,12 +9,16 @@ import pytest
 from analysis.frequency import FRFCurve, band_curve, estimate_band_frequency_response
 from analysis.icfit import PARAMETERS, fit_independent_channel, normalized_parameters
 from analysis.peterka import (
+    closed_loop_frequency_response,
+    closed_loop_system,
+)
+from analysis.peterka_literature import (
+    scaled_peterka_model,
+)
+from analysis.peterka_parameters import (
     BodyParameters,
     ControllerParameters,
     PeterkaModel,
-    closed_loop_frequency_response,
-    closed_loop_system,
-    scaled_peterka_model,
 )
 from analysis.stimulus import PRTS, sample_times
 

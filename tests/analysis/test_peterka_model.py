@@ -12,19 +12,23 @@ import numpy as np
 import pytest
 
 from analysis.peterka import (
-    LITERATURE_SETS,
-    OUTPUT_NAMES,
-    PASMA_2017,
-    PASMA_2017_JNER,
-    ActivationDynamics,
-    BodyParameters,
-    ControllerParameters,
-    PeterkaModel,
     closed_loop_frequency_response,
     closed_loop_system,
     loop_frequency_response,
     loop_transfer_system,
+)
+from analysis.peterka_literature import (
+    LITERATURE_SETS,
+    PASMA_2017,
+    PASMA_2017_JNER,
     scaled_peterka_model,
+)
+from analysis.peterka_parameters import (
+    OUTPUT_NAMES,
+    ActivationDynamics,
+    BodyParameters,
+    ControllerParameters,
+    PeterkaModel,
 )
 
 BLOCK = BodyParameters(mass_kg=60.0, com_height_m=0.80, inertia_kg_m2=52.0, gravity_m_s2=9.81)
