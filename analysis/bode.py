@@ -1,4 +1,4 @@
-"""Bode figures of :class:`~analysis.frequency.FRFCurve` objects (plotting only; no computation).
+"""Bode figures of :class:`~analysis.frf.curve.FRFCurve` objects (plotting only; no computation).
 
 :func:`bode_figure` overlays any number of curves (Peterka's model, the linearized SNS loop, empirical
 estimates) on a gain (dB) and phase (degrees) panel against frequency in Hz (log axis), with a third
@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from analysis.frequency import FRFCurve, reference_curve
+from analysis.frf.compare import reference_curve
+from analysis.frf.curve import FRFCurve
 from pipeline.run.files import atomic_write_figure
 
 __all__ = ["Envelope", "bode_figure", "save_figure"]
@@ -63,7 +64,7 @@ def bode_figure(
     phase_reference : str, optional
         Label of a curve (normally a model evaluated on a dense grid spanning the others) whose unwrapped
         phase fixes the 360° branch of every other curve's phase (see
-        :meth:`~analysis.frequency.FRFCurve.phase_deg_relative_to`); keeps noisy empirical phases from
+        :meth:`~analysis.frf.curve.FRFCurve.phase_deg_relative_to`); keeps noisy empirical phases from
         slipping by multiples of 360°. Default: each curve unwrapped on its own.
     envelopes : sequence of Envelope
         Shaded gain and phase ranges drawn beneath the curves.

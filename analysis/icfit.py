@@ -9,7 +9,7 @@ senses the ankle angle only.
 
 * Residuals: ``sqrt(coherence) * (H_model - H) / |H|`` (real and imaginary parts), so that every band
   counts by its relative error and noisy bands count less. The model is averaged over each band's
-  harmonics the way the estimator averages the data (analysis.frequency.band_curve), a refinement of
+  harmonics the way the estimator averages the data (analysis.frf.estimate.band_curve), a refinement of
   evaluating it at the band's mean frequency.
 * Starts: the two Pasma 2017 sets scaled to the body, then seeded random points inside the bounds; the
   best stable solution wins (an unstable parameter set's FRF describes no steady state).
@@ -29,7 +29,8 @@ import numpy as np
 import scipy.optimize
 import scipy.stats
 
-from analysis.frequency import FRFCurve, band_curve
+from analysis.frf.curve import FRFCurve
+from analysis.frf.estimate import band_curve
 from analysis.peterka import (
     ExactResponse,
     closed_loop_response,
@@ -169,7 +170,7 @@ def fit_independent_channel(
     Parameters
     ----------
     frf : FRFCurve
-        From :func:`analysis.frequency.estimate_band_frequency_response` on ``stimulus`` (with coherence).
+        From :func:`analysis.frf.estimate.estimate_band_frequency_response` on ``stimulus`` (with coherence).
     stimulus : PRTS
         The stimulus that produced it (fixes the bands' harmonics for the model's band average).
     body : BodyParameters

@@ -15,7 +15,7 @@ BlockPerson but with the platform angle and angular velocity as inputs; the SNS 
 derivative. Plant, current map and SNS are wired with ``control.interconnect`` (named signals). The
 platform velocity enters the plant (the ankle velocity drives the muscle dashpots and the stop), so the
 closed loop has two inputs, platform angle and platform velocity; a response to the platform angle is
-H(jw) = H_angle(jw) + jw H_velocity(jw) (:func:`analysis.frequency.angle_response`).
+H(jw) = H_angle(jw) + jw H_velocity(jw) (:func:`analysis.frf.curve.angle_response`).
 
 One-sided derivatives at upright. There the error, product and differentiator neurons of both halves sit
 exactly at their outgoing synapses' thresholds, so the network's Jacobian is one-sided, and kinks follow
@@ -42,7 +42,7 @@ import casadi as ca
 import control
 import numpy as np
 
-from analysis.frequency import angle_response
+from analysis.frf.curve import angle_response
 from fmu.causalize import ExplicitModel, causalize
 from fmu.modelica import load_model
 from pipeline.cosim.master import ClosedLoop, Trajectories

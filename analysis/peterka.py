@@ -71,7 +71,7 @@ import control
 import numpy as np
 import scipy.linalg
 
-from analysis.frequency import angle_response
+from analysis.frf.curve import angle_response
 from analysis.peterka_parameters import INPUT_NAME, OUTPUT_NAMES, VELOCITY_INPUT_NAME, PeterkaModel
 
 __all__ = [

@@ -7,7 +7,7 @@ one PRTS length run in lockstep batches (of at most BATCH_RUNS runs) on the comp
 controller of the experiment they are given, and one more run with the platform still (quiet stance).
 For every condition:
 
-* the body-sway FRF the way Peterka's analysis computes it (analysis.frequency: band-averaged spectra,
+* the body-sway FRF the way Peterka's analysis computes it (analysis.frf.estimate: band-averaged spectra,
   coherence, 95 % limits);
 * the linearization about the trajectory the loop visited (analysis.linearize.OrbitLinearization),
   averaged over Peterka's bands like the data, and the bands in which it is to be trusted;
@@ -22,7 +22,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from analysis.frequency import FRFCurve, band_curve, estimate_band_frequency_response
+from analysis.frf.curve import FRFCurve
+from analysis.frf.estimate import band_curve, estimate_band_frequency_response
 from analysis.linearize import OrbitLinearization
 from analysis.stimulus import PRTS
 from pipeline.cosim.compiled import CompiledClosedLoop

@@ -33,7 +33,9 @@ import matplotlib
 import numpy as np
 
 from analysis.bode import Envelope, bode_figure, save_figure
-from analysis.frequency import FRFCurve, loop_margins, rms_log_gain_error_db, rms_phase_error_deg
+from analysis.frf.compare import rms_log_gain_error_db, rms_phase_error_deg
+from analysis.frf.curve import FRFCurve
+from analysis.frf.margins import loop_margins
 from analysis.human import SOURCE, compare_with_human, load_human_frfs, matching_condition
 from analysis.icfit import PARAMETERS, fit_independent_channel, normalized_parameters
 from analysis.linearize import NoOperatingPoint, linearize

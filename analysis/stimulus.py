@@ -2,7 +2,7 @@
 
 Every stimulus is a small frozen dataclass with ``position(t)`` and ``velocity(t)`` (vectorized over time in
 seconds; position in the unit of the requested amplitude, normally rad) and the frequencies it excites.
-The estimator in :mod:`analysis.frequency` reads the same objects, so the stimulus description travels with
+The estimators in :mod:`analysis.frf.estimate` read the same objects, so the stimulus description travels with
 the data.
 
 * :class:`PRTS` — Peterka's pseudorandom ternary sequence: a 242-state (or 80-state) ternary m-sequence

@@ -4,15 +4,10 @@ import control as ct
 import numpy as np
 import pytest
 
-from analysis.frequency import (
-    FRFCurve,
-    band_curve,
-    estimate_band_frequency_response,
-    estimate_frequency_response,
-    peterka_bands,
-    rms_log_gain_error_db,
-    rms_phase_error_deg,
-)
+from analysis.frf.bands import peterka_bands
+from analysis.frf.compare import rms_log_gain_error_db, rms_phase_error_deg
+from analysis.frf.curve import FRFCurve
+from analysis.frf.estimate import band_curve, estimate_band_frequency_response, estimate_frequency_response
 from analysis.peterka import (
     closed_loop_frequency_response,
     closed_loop_system,

@@ -9,15 +9,9 @@ import pytest
 from matplotlib.figure import Figure
 
 from analysis.bode import bode_figure, save_figure
-from analysis.frequency import (
-    FRFCurve,
-    frf_table,
-    loop_margins,
-    rms_log_gain_error_db,
-    rms_phase_error_deg,
-    unwrap_phase_deg,
-    write_frf_csv,
-)
+from analysis.frf.compare import frf_table, rms_log_gain_error_db, rms_phase_error_deg, write_frf_csv
+from analysis.frf.curve import FRFCurve, unwrap_phase_deg
+from analysis.frf.margins import loop_margins
 
 F = np.geomspace(0.02, 2.2, 12)
 

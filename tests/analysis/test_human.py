@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from analysis.frequency import FRFCurve
+from analysis.frf.curve import FRFCurve
 from analysis.human import HUMAN_FRF_CSV, band_at, compare_with_human, load_human_frfs, matching_condition
 
 

@@ -10,7 +10,7 @@ import pytest
 
 from analysis import humanfit
 from analysis.__main__ import main
-from analysis.frequency import FRFCurve
+from analysis.frf.curve import FRFCurve
 from analysis.human import compare_with_human, load_human_frfs
 from pipeline.study.balance import STUDY_PSO
 from pipeline.study.experiment import load_experiment

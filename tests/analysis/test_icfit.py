@@ -6,7 +6,8 @@ import control as ct
 import numpy as np
 import pytest
 
-from analysis.frequency import FRFCurve, band_curve, estimate_band_frequency_response
+from analysis.frf.curve import FRFCurve
+from analysis.frf.estimate import band_curve, estimate_band_frequency_response
 from analysis.icfit import PARAMETERS, fit_independent_channel, normalized_parameters
 from analysis.peterka import (
     closed_loop_frequency_response,

@@ -10,7 +10,7 @@ import control
 import numpy as np
 import pytest
 
-from analysis.frequency import band_curve
+from analysis.frf.estimate import band_curve
 from analysis.linearize import half_cycle_points, linearize
 from analysis.protocol import VALIDATION_GAIN_DB, VALIDATION_PHASE_DEG, run_protocol, stimulus_of
 from pipeline.cosim.master import ClosedLoop

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import analysis.protocol as protocol_module
-from analysis.frequency import peterka_bands
+from analysis.frf.bands import peterka_bands
 from analysis.protocol import run_protocol, stimulus_of
 from analysis.stimulus import PRTS_REGISTERS
 from pipeline.cosim.master import ClosedLoop
