@@ -12,7 +12,7 @@ section or the default: 242 states at 0.5, 1, 2, 4, 8 deg p-p, 6 cycles, and the
 human data's 0.5 and 1 deg) on the experiment's design with the given parameters, and writes into DIR
 frf.csv, protocol.json, icfit.json, human_comparison.json, peterka.json, linearization.json,
 comparison.json and the Bode figures bode_human and bode_amplitudes (.png, .svg); see
-analysis/report_frequency.py and docs/analysis.md. DIR must be a new or empty folder, or --force replaces
+analysis/frequency_step.py and docs/analysis.md. DIR must be a new or empty folder, or --force replaces
 the results of an earlier run in it; a failed or interrupted run leaves nothing.
 
 `bench` times the evaluation paths of every layer, and `report` reads every step's results: with them
@@ -27,7 +27,7 @@ import sys
 from pathlib import Path
 
 from analysis import bench, humanfit
-from analysis.report_frequency import STUDY_VALUES
+from analysis.frequency_step import STUDY_VALUES
 from fmu.paths import check_new_file
 from pipeline.cli import run_command
 from pipeline.run.rundir import OutputFolder, add_force_option
@@ -98,7 +98,7 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def _frequency(args: argparse.Namespace) -> int:
-    from analysis.report_frequency import run_frequency
+    from analysis.frequency_step import run_frequency
     from fmu.freshness import DEFAULT_DRIVEN_FMU
 
     summary = run_frequency(

@@ -31,20 +31,9 @@ import scipy.stats
 
 from analysis.frf.curve import FRFCurve
 from analysis.frf.estimate import band_curve
-from analysis.peterka import (
-    ExactResponse,
-    closed_loop_response,
-    closed_loop_system,
-)
-from analysis.peterka_literature import (
-    LITERATURE_SETS,
-    scaled_peterka_model,
-)
-from analysis.peterka_parameters import (
-    BodyParameters,
-    ControllerParameters,
-    PeterkaModel,
-)
+from analysis.peterka import ExactResponse, closed_loop_response, closed_loop_system
+from analysis.peterka_literature import LITERATURE_SETS, scaled_peterka_model
+from analysis.peterka_parameters import BodyParameters, ControllerParameters, PeterkaModel
 from analysis.stimulus import PRTS
 
 

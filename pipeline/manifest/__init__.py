@@ -107,7 +107,7 @@ _SIMULATE = ("simulate", "--profile", "{profile}", "--fmu", "{plant}", "--force"
 _FREQUENCY = ("frequency", "--profile", "{profile}", "--fmu", "{driven}", "--force", "--out", "{out}")
 _OPTIMIZE = ("optimize", "--profile", "{profile}", "--fmu", "{plant}", "--resume", "--out", "{out}")
 _SIMULATE_ENTRY = ("pipeline.cli", "pipeline.cosim.cli")
-_FREQUENCY_ENTRY = ("analysis.report_frequency",)
+_FREQUENCY_ENTRY = ("analysis.frequency_step",)
 _OPTIMIZE_ENTRY = ("pipeline.cli", "pipeline.optimize.cli")
 
 

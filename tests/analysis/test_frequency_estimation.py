@@ -8,17 +8,9 @@ from analysis.frf.bands import peterka_bands
 from analysis.frf.compare import rms_log_gain_error_db, rms_phase_error_deg
 from analysis.frf.curve import FRFCurve
 from analysis.frf.estimate import band_curve, estimate_band_frequency_response, estimate_frequency_response
-from analysis.peterka import (
-    closed_loop_frequency_response,
-    closed_loop_system,
-)
-from analysis.peterka_literature import (
-    scaled_peterka_model,
-)
-from analysis.peterka_parameters import (
-    OUTPUT_NAMES,
-    BodyParameters,
-)
+from analysis.peterka import closed_loop_frequency_response, closed_loop_system
+from analysis.peterka_literature import scaled_peterka_model
+from analysis.peterka_parameters import OUTPUT_NAMES, BodyParameters
 from analysis.stimulus import PRTS, SineSequence, harmonic_frequencies, multisine, sample_times
 
 DT = 0.01

@@ -9,18 +9,9 @@ import pytest
 from analysis.frf.curve import FRFCurve
 from analysis.frf.estimate import band_curve, estimate_band_frequency_response
 from analysis.icfit import PARAMETERS, fit_independent_channel, normalized_parameters
-from analysis.peterka import (
-    closed_loop_frequency_response,
-    closed_loop_system,
-)
-from analysis.peterka_literature import (
-    scaled_peterka_model,
-)
-from analysis.peterka_parameters import (
-    BodyParameters,
-    ControllerParameters,
-    PeterkaModel,
-)
+from analysis.peterka import closed_loop_frequency_response, closed_loop_system
+from analysis.peterka_literature import scaled_peterka_model
+from analysis.peterka_parameters import BodyParameters, ControllerParameters, PeterkaModel
 from analysis.stimulus import PRTS, sample_times
 
 BLOCK = BodyParameters(mass_kg=60.0, com_height_m=0.80, inertia_kg_m2=52.0, gravity_m_s2=9.81)

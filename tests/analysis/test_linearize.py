@@ -185,7 +185,7 @@ def test_loop_margins_of_the_sns_loop_are_computed_or_explained_without_warnings
     (python-control converts the 60-state loop to transfer-function polynomials, which overflow)."""
     import warnings
 
-    from analysis.report_frequency import upright_stability
+    from analysis.frequency_step import upright_stability
     from pipeline.cosim.master import ClosedLoop
     from pipeline.study.experiment import load_experiment
 

@@ -17,12 +17,7 @@ from analysis.peterka import (
     loop_frequency_response,
     loop_transfer_system,
 )
-from analysis.peterka_literature import (
-    LITERATURE_SETS,
-    PASMA_2017,
-    PASMA_2017_JNER,
-    scaled_peterka_model,
-)
+from analysis.peterka_literature import LITERATURE_SETS, PASMA_2017, PASMA_2017_JNER, scaled_peterka_model
 from analysis.peterka_parameters import (
     OUTPUT_NAMES,
     ActivationDynamics,
