@@ -46,12 +46,15 @@ import shutil
 import subprocess
 import sys
 import time
+from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 
 from analysis.bench_accuracy import step_accuracy
 from analysis.bench_floor import VARIANTS, floor_seconds
+from analysis.bench_summary import goals, summary_lines
 from fmu.freshness import DEFAULT_DRIVEN_FMU, DEFAULT_PLANT_FMU, plant_fmu_help
 from fmu.paths import FORCE_FILE_HELP, check_new_file
 from pipeline.cosim.runfiles import write_json
@@ -391,47 +394,69 @@ def parallel_ceiling(fmu_path: Path, n_particles: int, duration_s: float, repeat
     }
 
 
-def run(args: argparse.Namespace) -> int:
-    from fmu.freshness import require_current_fmu
+@dataclass
+class Bench:
+    """What the measurements share: the command's arguments, the FMUs, the results so far."""
+
+    args: argparse.Namespace
+    trial: float = 60.0
+    results: dict = field(default_factory=dict)
+
+    @property
+    def fmu(self) -> Path:
+        return self.args.fmu
+
+    @cached_property
+    def search(self) -> dict[str, float]:
+        return search_steps()
+
+    @property
+    def search_label(self) -> str:
+        return (
+            f"search steps ({self.search['communication_step_ms']:g} ms/{self.search['sns_step_ms']:g} ms, "
+            f"tolerance {self.search['fmu_tolerance']:g})"
+        )
+
+    @cached_property
+    def profile(self):
+        from pipeline.study.profile import load_profile
+
+        return load_profile("paper")
+
+
+def _timing(seconds, n_sets: int, steps_ms: float, trial: float) -> dict:
+    """One row of the timings: a path's (wall, CPU) seconds per simulated second, on a batch of n_sets."""
+    wall, cpu = seconds
+    return {
+        "batch": n_sets,
+        "communication_step_ms": steps_ms,
+        "batch_cpu_s_per_60s_trial": cpu * trial,
+        "batch_wall_s_per_60s_trial": wall * trial,
+        "trials_per_cpu_s": n_sets / (cpu * trial),
+        "cpu_us_per_step_per_set": cpu / (1000.0 / steps_ms) / n_sets * 1e6,
+        "wall_us_per_step_per_set": wall / (1000.0 / steps_ms) / n_sets * 1e6,
+        "cpu_us_per_simulated_ms_per_set": cpu / 1000.0 / n_sets * 1e6,
+    }
+
+
+def measure_timings(bench: Bench) -> dict:
+    """The evaluation paths: naive, the Python master, compiled, the physical limit; each against naive."""
     from pipeline.cosim.compiled import CompiledClosedLoop
     from pipeline.cosim.master import ClosedLoop
-    from pipeline.study.profile import load_profile
 
-    check_new_file(args.out, args.force)
-    require_current_fmu(args.fmu)
-    require_current_fmu(args.driven_fmu)
-    fmu = args.fmu
-    trial = 60.0
-    results: dict = {"trial_s": trial, "timings": {}}
-    rows = []
+    fmu, search = bench.fmu, bench.search
+    timings = {}
 
     def add(name, seconds, n_sets, steps_ms):
-        wall, cpu = seconds
-        entry = {
-            "batch": n_sets,
-            "communication_step_ms": steps_ms,
-            "batch_cpu_s_per_60s_trial": cpu * trial,
-            "batch_wall_s_per_60s_trial": wall * trial,
-            "trials_per_cpu_s": n_sets / (cpu * trial),
-            "cpu_us_per_step_per_set": cpu / (1000.0 / steps_ms) / n_sets * 1e6,
-            "wall_us_per_step_per_set": wall / (1000.0 / steps_ms) / n_sets * 1e6,
-            "cpu_us_per_simulated_ms_per_set": cpu / 1000.0 / n_sets * 1e6,
-        }
-        results["timings"][name] = entry
-        rows.append(name)
+        timings[name] = _timing(seconds, n_sets, steps_ms, bench.trial)
 
-    search = search_steps()
-    search_label = (
-        f"search steps ({search['communication_step_ms']:g} ms/{search['sns_step_ms']:g} ms, "
-        f"tolerance {search['fmu_tolerance']:g})"
-    )
     naive = [naive_loop(fmu, 2.0) for _ in range(3)]  # the baseline of every ratio: the best of three too
     add(NAIVE, (min(w for w, _ in naive), min(c for _, c in naive)), 1, 1.0)
     add("fmu path (Python master), P=1", loop_seconds(ClosedLoop, fmu, 1, 3.0, repeats=1), 1, 1.0)
     add("fmu path (Python master), P=20", loop_seconds(ClosedLoop, fmu, 20, 2.0, repeats=1), 20, 1.0)
     for label, steps, h in (
         ("default steps", {}, 1.0),
-        (search_label, search, search["communication_step_ms"]),
+        (bench.search_label, search, search["communication_step_ms"]),
     ):
         for n in (1, 5, 20, 80):
             seconds = loop_seconds(CompiledClosedLoop, fmu, n, 10.0 if n < 20 else 3.0, **steps)
@@ -441,17 +466,27 @@ def run(args: argparse.Namespace) -> int:
         for variant in VARIANTS:
             cpu = min(floor_seconds(fmu, _experiment(3.0, **steps), 20, variant) for _ in range(3))
             add(f"physical limit, {label}: {variant}, P=20", (math.nan, cpu), 20, h)
-    naive = results["timings"][NAIVE]["cpu_us_per_simulated_ms_per_set"]
-    for entry in results["timings"].values():
+    naive = timings[NAIVE]["cpu_us_per_simulated_ms_per_set"]
+    for entry in timings.values():
         entry["speedup_vs_naive_per_simulated_second"] = naive / entry["cpu_us_per_simulated_ms_per_set"]
-    results["step_accuracy"] = step_accuracy(fmu)
-    results["reset"] = reset_cost(fmu, 10, **search)
+    return timings
 
-    # the paper's epoch (20 particles, 60 s trials, about 0.4 s of work): a smaller one times the pool's
-    # start of each batch rather than its scaling
+
+def measure_step_accuracy(bench: Bench) -> dict:
+    return step_accuracy(bench.fmu)
+
+
+def measure_reset(bench: Bench) -> dict:
+    return reset_cost(bench.fmu, 10, **bench.search)
+
+
+def measure_workers(bench: Bench) -> dict:
+    """The paper's epoch (20 particles, 60 s trials, about 0.4 s of work) on 1 and 2 workers: a smaller one
+    times the pool's start of each batch rather than its scaling."""
+    fmu, search = bench.fmu, bench.search
     one = swarm_seconds(fmu, 1, 20, 60.0, "compiled", repeats=3, **search)
     two = swarm_seconds(fmu, 2, 20, 60.0, "compiled", repeats=3, **search)
-    results["workers"] = {
+    return {
         "particles": 20,
         "trial_s": 60.0,
         "one_worker_s": one,
@@ -459,190 +494,125 @@ def run(args: argparse.Namespace) -> int:
         "speedup": one / two,
         "two_cores": parallel_ceiling(fmu, 20, 60.0, **search),
     }
-    results["prts_protocol"] = prts_protocol(args.driven_fmu)
-    profile = load_profile("paper")
-    results["dask_overhead"] = {
-        "workers": 2,
-        "particles": profile.pso.n_particles,
-        "repeats": 9,
-        "epochs": [dask_overhead(fmu, 2, profile.pso.n_particles, t, 9, **search) for t in (2.0, trial)],
-    }
-    epoch = swarm_seconds(fmu, 2, profile.pso.n_particles, trial, profile.backend, **search)
-    epochs = 2 * (profile.pso.n_epochs + 1)
-    results["paper_pso_projection"] = {
-        "epoch_s": epoch,
-        "epochs": epochs,
-        "projected_wall_s": epoch * epochs,
-        "workers": 2,
-    }
-    if args.full:
-        from pipeline.optimize.run import run_optimization
 
-        out = args.out.parent / "paper_pso"
-        shutil.rmtree(out, ignore_errors=True)
-        start = time.perf_counter()
-        record = run_optimization(profile, fmu, out, workers=2, progress=None)
-        wall = time.perf_counter() - start
-        shutil.rmtree(out)
-        start = time.perf_counter()
-        converged = run_optimization(profile, fmu, out, workers=2, progress=None, stop_when="converged")
-        results["paper_pso_measured"] = {
-            "wall_s": wall,
-            "workers": 2,
-            "best_cost": record["stages"]["synapses"]["best_cost"],
-            "seed_cost": record["seed_cost"],
-            "stop_when_converged": {
-                "wall_s": time.perf_counter() - start,
-                "best_cost": converged["stages"]["synapses"]["best_cost"],
-                "stopped_at_epochs": {s: r["epochs"] for s, r in converged["stages"].items()},
-            },
-        }
-    results["replication"] = replication_times(fmu, profile, args.full, results)
+
+def measure_prts_protocol(bench: Bench) -> dict:
+    return prts_protocol(bench.args.driven_fmu)
+
+
+def measure_dask_overhead(bench: Bench) -> dict:
+    particles = bench.profile.pso.n_particles
+    return {
+        "workers": 2,
+        "particles": particles,
+        "repeats": 9,
+        "epochs": [dask_overhead(bench.fmu, 2, particles, t, 9, **bench.search) for t in (2.0, bench.trial)],
+    }
+
+
+def measure_paper_pso_projection(bench: Bench) -> dict:
+    profile = bench.profile
+    epoch = swarm_seconds(bench.fmu, 2, profile.pso.n_particles, bench.trial, profile.backend, **bench.search)
+    epochs = 2 * (profile.pso.n_epochs + 1)
+    return {"epoch_s": epoch, "epochs": epochs, "projected_wall_s": epoch * epochs, "workers": 2}
+
+
+def measure_paper_pso(bench: Bench) -> dict | None:
+    """With --full: the paper-scale PSO end to end, every epoch and with --stop-when converged."""
+    if not bench.args.full:
+        return None
+    from pipeline.optimize.run import run_optimization
+
+    profile, fmu = bench.profile, bench.fmu
+    out = bench.args.out.parent / "paper_pso"
+    shutil.rmtree(out, ignore_errors=True)
+    start = time.perf_counter()
+    record = run_optimization(profile, fmu, out, workers=2, progress=None)
+    wall = time.perf_counter() - start
+    shutil.rmtree(out)
+    start = time.perf_counter()
+    converged = run_optimization(profile, fmu, out, workers=2, progress=None, stop_when="converged")
+    return {
+        "wall_s": wall,
+        "workers": 2,
+        "best_cost": record["stages"]["synapses"]["best_cost"],
+        "seed_cost": record["seed_cost"],
+        "stop_when_converged": {
+            "wall_s": time.perf_counter() - start,
+            "best_cost": converged["stages"]["synapses"]["best_cost"],
+            "stopped_at_epochs": {s: r["epochs"] for s, r in converged["stages"].items()},
+        },
+    }
+
+
+def measure_replication(bench: Bench) -> dict:
+    return replication_times(bench.fmu, bench.profile, bench.args.full, bench.results)
+
+
+def measure_two_fmu_trial(bench: Bench) -> dict:
     from pipeline.export.ssp.trial import two_fmu_trial
 
-    results["two_fmu_trial"] = two_fmu_trial(fmu, args.out.parent / "ssp", trial)
-    results["peak_memory"] = peak_memory_mib()
-    scratch = args.out.parent / "commands"
+    return two_fmu_trial(bench.fmu, bench.args.out.parent / "ssp", bench.trial)
+
+
+def measure_peak_memory(bench: Bench) -> dict:
+    return peak_memory_mib()
+
+
+def measure_command_peak_memory(bench: Bench) -> dict:
+    scratch = bench.args.out.parent / "commands"
     shutil.rmtree(scratch, ignore_errors=True)
     scratch.mkdir(parents=True)
-    results["command_peak_memory"] = command_peak_memory(
+    return command_peak_memory(
         {
             # the study's first stage to convergence, on two workers: the search's memory
             "optimize": "pipeline optimize --profile paper --stage tonic --workers 2".split()
-            + ["--stop-when", "converged", "--fmu", str(fmu), "--out", str(scratch / "optimize")],
+            + ["--stop-when", "converged", "--fmu", str(bench.fmu), "--out", str(scratch / "optimize")],
             # Peterka's protocol with its recordings for the linearizations: the largest single analysis
             "frequency": "analysis frequency --profile paper".split()
-            + ["--fmu", str(args.driven_fmu), "--out", str(scratch / "frequency")],
+            + ["--fmu", str(bench.args.driven_fmu), "--out", str(scratch / "frequency")],
         },
         scratch,
     )
-    results["goals"] = goals(results, "compiled, default steps, P=20", f"compiled, {search_label}, P=20")
-    write_json(args.out, results)
 
-    print(
-        f"{'path':92s} {'batch':>5s} {'CPU us/step':>12s} {'wall us/step':>12s} {'us/sim. ms':>10s} "
-        f"{'x naive':>8s}"
-    )
-    for name in rows:
-        t = results["timings"][name]
-        print(
-            f"{name:92s} {t['batch']:5d} {t['cpu_us_per_step_per_set']:12.3f} "
-            f"{t['wall_us_per_step_per_set']:12.3f} {t['cpu_us_per_simulated_ms_per_set']:10.3f} "
-            f"{t['speedup_vs_naive_per_simulated_second']:8.1f}"
-        )
-    for row in results["step_accuracy"]["rows"]:
-        print(
-            f"accuracy {row['reading']:17s} {row['parameters']:5s} "
-            f"{row['communication_step_ms']:g}/{row['sns_step_ms']:g} ms tol {row['fmu_tolerance']:g}: "
-            f"max |angle diff| {row['max_body_angle_difference_deg']:.2e} deg, cost {row['cost']:.5f} "
-            f"({100 * row['cost_relative_difference']:+.3f} %)"
-        )
-    r = results["reset"]
-    print(
-        f"reset and start of {r['batch']} runs: {1000 * r['start_cpu_s']:.1f} ms CPU, "
-        f"{100 * r['share']:.2f} % of their 60 s batch"
-    )
-    w = results["workers"]
-    print(
-        f"swarm of {w['particles']} ({w['trial_s']:g} s trials): 1 worker {w['one_worker_s']:.2f} s, "
-        f"2 workers {w['two_workers_s']:.2f} s, speed-up {w['speedup']:.2f}"
-    )
-    d = results["dask_overhead"]
-    for row in d["epochs"]:
-        print(
-            f"Dask (local cluster, {d['workers']} workers) vs local pool, {d['particles']} particles x "
-            f"{row['trial_s']:g} s: {row['dask_epoch_s']:.3f} s vs {row['pool_epoch_s']:.3f} s per epoch, "
-            f"overhead {1000 * row['overhead_per_epoch_s']:.0f} ms ({row['overhead_percent']:.1f} %)"
-        )
-    r = results["prts_protocol"]
-    print(
-        f"Peterka's protocol ({len(r['conditions'])} PRTS conditions + quiet stance,"
-        f" {r['simulated_s'] / 60:.0f} simulated min): co-simulation {r['simulation_wall_s']:.1f} s"
-        f" ({r['simulated_s_per_wall_s']:.0f}x real time), with FRFs and linearizations"
-        f" {r['protocol_wall_s']:.1f} s"
-    )
-    p = results["paper_pso_projection"]
-    print(
-        f"paper PSO: {p['epoch_s']:.2f} s per epoch x {p['epochs']} epochs = "
-        f"{p['projected_wall_s'] / 60:.1f} min projected"
-    )
-    if "paper_pso_measured" in results:
-        m = results["paper_pso_measured"]
-        c = m["stop_when_converged"]
-        print(
-            f"paper PSO measured: {m['wall_s']:.0f} s, best cost {m['best_cost']:.7f}; with --stop-when "
-            f"converged {c['wall_s']:.0f} s (stages stopped at epochs {c['stopped_at_epochs']}), best cost "
-            f"{c['best_cost']:.7f}"
-        )
-    r = results["replication"]
-    print(
-        f"replication screening ({r['screening_points']} points): {r['screening_projected_s'] / 60:.1f} min "
-        f"projected from {r['sample_points']} points"
-        + (f", {r['screening_measured_s'] / 60:.1f} min measured" if "screening_measured_s" in r else "")
-        + f"; {r['seeds']}-seed PSO: {r['multi_seed_pso_s'] / 60:.1f} min ({r['multi_seed_pso_basis']})"
-    )
-    t = results["two_fmu_trial"]
-    walls, diffs = t["wall_s"], t["max_difference_vs_python_master"]
-    print(
-        f"two FMUs, {t['trial_s']:g} s trial: fmpy's SSP master {walls['fmpy_ssp_master']:.2f} s, our "
-        f"two-FMU mode {walls['two_fmu_mode']:.2f} s, Python master {walls['python_master']:.2f} s; max "
-        f"|angle| difference {diffs['two_fmu_mode']['body_angle_deg']:.1e} (two-FMU mode), "
-        f"{diffs['fmpy_ssp_master']['body_angle_deg']:.1e} deg (fmpy)"
-    )
-    w = results["workers"]["two_cores"]
-    print(
-        f"two busy cores: a batch of {w['batch']} takes {w['slowdown']:.3f}x its CPU time alone, so two "
-        f"workers can gain at most {w['ceiling_speedup']:.2f}x"
-    )
-    m = results["peak_memory"]
-    print(
-        f"peak memory of the bench process (everything above in one process): {m['self_MiB']:.0f} MiB, "
-        f"{m['largest_child_MiB']:.0f} MiB (its largest worker)"
-    )
-    for c in results["command_peak_memory"].values():
-        print(f"peak memory of `{c['command']}`: {c['peak_MiB']:.0f} MiB (its largest process)")
-    for goal in results["goals"]:
-        print(f"goal {goal['goal']}: {goal['measured']} ({goal['status']})")
+
+def measure_goals(bench: Bench) -> list[dict]:
+    return goals(bench.results, "compiled, default steps, P=20", f"compiled, {bench.search_label}, P=20")
+
+
+#: the bench: each measurement's entry in results.json and the function that measures it (None: no
+#: entry), in the order they run; the later ones read the earlier ones' results
+MEASUREMENTS = (
+    ("timings", measure_timings),
+    ("step_accuracy", measure_step_accuracy),
+    ("reset", measure_reset),
+    ("workers", measure_workers),
+    ("prts_protocol", measure_prts_protocol),
+    ("dask_overhead", measure_dask_overhead),
+    ("paper_pso_projection", measure_paper_pso_projection),
+    ("paper_pso_measured", measure_paper_pso),
+    ("replication", measure_replication),
+    ("two_fmu_trial", measure_two_fmu_trial),
+    ("peak_memory", measure_peak_memory),
+    ("command_peak_memory", measure_command_peak_memory),
+    ("goals", measure_goals),
+)
+
+
+def run(args: argparse.Namespace) -> int:
+    from fmu.freshness import require_current_fmu
+
+    check_new_file(args.out, args.force)
+    require_current_fmu(args.fmu)
+    require_current_fmu(args.driven_fmu)
+    bench = Bench(args)
+    bench.results["trial_s"] = bench.trial
+    for key, measure in MEASUREMENTS:
+        entry = measure(bench)
+        if entry is not None:
+            bench.results[key] = entry
+    write_json(args.out, bench.results)
+    for line in summary_lines(bench.results):
+        print(line)
     print(f"wrote {args.out}")
     return 0
-
-
-def goals(results: dict, default_row: str, search_row: str) -> list[dict]:
-    """The goals of docs/performance.md with this run's measurements."""
-
-    def goal(text, measured, met, unit=""):
-        status = "not measured" if met is None else "met" if met else "not met"
-        return {
-            "goal": text,
-            "measured": f"{measured:.3g}{unit}" if measured is not None else None,
-            "status": status,
-        }
-
-    timings = results["timings"]
-    search = timings[search_row]["speedup_vs_naive_per_simulated_second"]
-    default = timings[default_row]["speedup_vs_naive_per_simulated_second"]
-    pso = results.get("paper_pso_measured", {}).get("wall_s")
-    converged = results.get("paper_pso_measured", {}).get("stop_when_converged", {}).get("wall_s")
-    memory = max(c["peak_MiB"] for c in results["command_peak_memory"].values())
-    limits = [r for r in timings if r.startswith("physical limit") and "bare" in r]
-    out = [
-        goal("search steps >= 400x naive (P=20)", search, search >= 400, "x"),
-        goal("default steps >= 120x naive (P=20)", default, default >= 120, "x"),
-        goal(
-            "1 -> 2 workers >= 1.9x", results["workers"]["speedup"], results["workers"]["speedup"] >= 1.9, "x"
-        ),
-        goal("paper-scale PSO <= 90 s measured (--full)", pso, None if pso is None else pso <= 90, " s"),
-        goal(
-            "paper-scale PSO with --stop-when converged <= 90 s measured (--full)",
-            converged,
-            None if converged is None else converged <= 90,
-            " s",
-        ),
-        goal("peak memory <= 250 MiB per process (each command's largest)", memory, memory <= 250, " MiB"),
-        goal("make pipeline (paper) <= 6 min", None, None),
-    ]
-    for row in limits:
-        compiled = default_row if "default" in row else search_row
-        gap = timings[compiled]["cpu_us_per_step_per_set"] / timings[row]["cpu_us_per_step_per_set"]
-        out.append(goal(f"gap of '{compiled}' to '{row}' (report)", gap, True, "x"))
-    return out
