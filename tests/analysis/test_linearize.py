@@ -10,7 +10,7 @@ import control
 import numpy as np
 import pytest
 
-from analysis.frequency import band_curve
+from analysis.frf.estimate import band_curve
 from analysis.linearize import half_cycle_points, linearize
 from analysis.protocol import VALIDATION_GAIN_DB, VALIDATION_PHASE_DEG, run_protocol, stimulus_of
 from pipeline.cosim.master import ClosedLoop
@@ -185,7 +185,7 @@ def test_loop_margins_of_the_sns_loop_are_computed_or_explained_without_warnings
     (python-control converts the 60-state loop to transfer-function polynomials, which overflow)."""
     import warnings
 
-    from analysis.report_frequency import upright_stability
+    from analysis.frequency_step import upright_stability
     from pipeline.cosim.master import ClosedLoop
     from pipeline.study.experiment import load_experiment
 
