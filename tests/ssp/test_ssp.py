@@ -8,17 +8,19 @@ import json
 import math
 import xml.etree.ElementTree as ET
 import zipfile
+from xml.dom import minidom
 
 import numpy as np
 import pytest
-from fmpy.ssp.ssd import read_ssd, read_ssv
+from fmpy.ssp.ssd import read_ssd, read_ssv, validate_tree
+from lxml import etree
 
 from fmu.freshness import read_build_info
 from fmu.runtime import LoadedFmu
 from fmu.units import parse_unit
 from pipeline.cli import main
 from pipeline.export.ssp.fmpy_master import design_parameters, first_step_disturbance, run_fmpy, validate_ssd
-from pipeline.export.ssp.package import NS
+from pipeline.export.ssp.package import ANNOTATION_TYPE, NS
 from pipeline.study.balance import STUDY_PSO, build_balance_network
 from pipeline.study.experiment import load_experiment
 from pipeline.study.readings import PLANT_PARAMETERS, get_reading
@@ -95,6 +97,74 @@ def test_every_ssd_and_ssv_validates_against_fmpys_schemas(package, tmp_path):
             target.writestr(name, data)
     with pytest.raises(Exception, match="Failed to validate"):
         read_ssd(str(broken), validate=True)
+
+
+def _first_child(node, tag):
+    return next((c for c in node.childNodes if c.nodeType == c.ELEMENT_NODE and c.tagName == tag), None)
+
+
+def _omsimulator_reading(data: bytes) -> dict:
+    """What OMSimulator 3.0's SSD import (Model::importFromSnapshot, getSystemType; pugixml, which matches
+    prefixed names and knows no namespaces) reads of the system: it refuses any root child but the system,
+    the units, the enumerations and the default experiment, and takes the system's type from the first
+    ssc:Annotation of the system's ssd:Annotations when that one is of type org.openmodelica."""
+    root = minidom.parseString(data).documentElement
+    allowed = {"ssd:System", "ssd:Units", "ssd:Enumerations", "ssd:DefaultExperiment"}
+    for child in root.childNodes:
+        if child.nodeType == child.ELEMENT_NODE and child.tagName not in allowed:
+            raise AssertionError(f"wrong xml schema detected: <{child.tagName}> at the SSD root")
+    system = _first_child(root, "ssd:System")
+    annotations = _first_child(system, "ssd:Annotations")
+    first = _first_child(annotations, "ssc:Annotation") if annotations else None
+    if first is None or first.getAttribute("type") != "org.openmodelica":
+        raise AssertionError("[NewSystem] internal error: no org.openmodelica annotation first in the system")
+    information = _first_child(_first_child(first, "oms:Annotations"), "oms:SimulationInformation")
+    master = _first_child(information, "oms:FixedStepMaster")
+    assert master is not None and master.getAttribute("description"), "no fixed-step master: not a wc system"
+    return {
+        "type": "wc",
+        "solver": master.getAttribute("description"),
+        "stepSize": float(master.getAttribute("stepSize")),
+        "relativeTolerance": float(master.getAttribute("relativeTolerance")),
+    }
+
+
+def test_every_ssd_carries_omsimulators_annotation_first_in_the_system_and_ours_after_it(package, tmp_path):
+    experiment = load_experiment("fsa")
+    for ssd_name in ("SystemStructure.ssd", "PSO_study.ssd", "PSO_coactivation.ssd"):
+        root = validate_ssd(package, ssd_name)  # still valid SSP 1.0
+        assert root.find("ssd:Annotations", NS) is None, f"{ssd_name}: an annotation at the SSD root"
+        system = root.find("ssd:System", NS)
+        assert system[-1].tag == f"{{{NS['ssd']}}}Annotations"  # SSP 1.0's place: the system's last child
+        types = [a.get("type") for a in system.findall("ssd:Annotations/ssc:Annotation", NS)]
+        assert types == ["org.openmodelica", ANNOTATION_TYPE], ssd_name
+        ours = system.find(f"ssd:Annotations/ssc:Annotation[@type='{ANNOTATION_TYPE}']/CoSimulation", NS)
+        assert float(ours.get("communicationStepSize")) == experiment.simulation.communication_step_s
+        with zipfile.ZipFile(package) as archive:
+            data = archive.read(ssd_name)
+        assert _omsimulator_reading(data) == {
+            "type": "wc",
+            "solver": "oms-ma",
+            "stepSize": experiment.simulation.communication_step_s,
+            "relativeTolerance": experiment.simulation.fmu_tolerance,
+        }
+    # the reading has teeth: the annotation at the root, or ours first, is what OMSimulator refuses
+    at_root = data.replace(b"</ssd:SystemStructureDescription>", b"<ssd:Annotations/></ssd:SystemStructureDescription>")
+    with pytest.raises(AssertionError, match="wrong xml schema"):
+        _omsimulator_reading(at_root)
+    swapped = data.replace(b'type="org.openmodelica"', b'type="x"').replace(
+        f'type="{ANNOTATION_TYPE}"'.encode(), b'type="org.openmodelica"'
+    )
+    with pytest.raises(AssertionError, match="internal error|fixed-step master"):
+        _omsimulator_reading(swapped)
+    # and SSP 1.0 fixes the place: the system's annotations moved before its elements are invalid
+    tree = ET.fromstring(data)
+    system = tree.find("ssd:System", NS)
+    annotations = system.find("ssd:Annotations", NS)
+    system.remove(annotations)
+    system.insert(0, annotations)
+    with pytest.raises(Exception, match="(?s)Failed to validate.*not expected"):
+        validate_tree(etree.fromstring(ET.tostring(tree)), "SystemStructureDescription.xsd")
 
 
 def test_connections_join_variables_of_the_same_name_and_unit(package, tmp_path):

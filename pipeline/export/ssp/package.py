@@ -12,7 +12,9 @@ Archive layout::
 
 The components are "plant" and "controller"; every connection joins variables of the same name and unit
 (the signal table, pipeline/study/signals.py). The communication step and the FMU tolerance, which SSP 1.0
-cannot state, are in an annotation of the SSD (type ANNOTATION_TYPE) and in docs/ssp.md.
+cannot state, are in annotations of the system (docs/ssp.md): first OMSimulator's own (type
+OMS_ANNOTATION_TYPE: its fixed-step master, which is how OMSimulator learns the system's type), then ours (type
+ANNOTATION_TYPE). Nothing is annotated at the SSD's root, which OMSimulator refuses.
 """
 
 from __future__ import annotations
@@ -37,6 +39,8 @@ NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    # OMSimulator's vendor namespace (the URI its own exports declare; it matches the "oms:" prefix by name)
+    "oms": "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd",
 }
 for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
@@ -46,6 +50,9 @@ PLANT_SET = "plant"
 FIRST_DESIGN = "FSA"
 #: the annotation that carries what SSP 1.0 has no element for
 ANNOTATION_TYPE = "balance-fmu.cosimulation"
+#: OMSimulator's vendor annotation: it reads a system's type (and its master's step) only from the first
+#: ssc:Annotation inside ssd:System's ssd:Annotations, and only when that one has this type
+OMS_ANNOTATION_TYPE = "org.openmodelica"
 FMU_MIME = "application/x-fmu-sharedlibrary"
 BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
@@ -124,9 +131,15 @@ def system_description_xml(
     connections: list[tuple[str, str, str, str]],
     stop_time: float,
     annotation: dict[str, str],
+    step_size: float,
+    tolerance: float,
 ) -> bytes:
     """SystemStructure.ssd: components {name: (FMU path in the archive, connectors, parameter-set path)}
-    and connections (start element, start connector, end element, end connector)."""
+    and connections (start element, start connector, end element, end connector).
+
+    The system's ssd:Annotations (the last child of ssd:System, as SSP 1.0 orders it) hold OMSimulator's
+    annotation first (a fixed-step master of `step_size` and `tolerance`: OMSimulator 3.0 reads only the
+    first annotation for the system's type) and the project's `annotation` after it."""
     root = ET.Element(_q("ssd", "SystemStructureDescription"), {"version": "1.0", "name": name})
     system = ET.SubElement(root, _q("ssd", "System"), {"name": name, "description": description})
     elements = ET.SubElement(system, _q("ssd", "Elements"))
@@ -155,11 +168,23 @@ def system_description_xml(
                 "endConnector": end_connector,
             },
         )
-    _units_element(root, "ssd", units)
-    ET.SubElement(root, _q("ssd", "DefaultExperiment"), {"startTime": "0.0", "stopTime": repr(stop_time)})
-    annotations = ET.SubElement(root, _q("ssd", "Annotations"))
+    annotations = ET.SubElement(system, _q("ssd", "Annotations"))
+    oms = ET.SubElement(annotations, _q("ssc", "Annotation"), {"type": OMS_ANNOTATION_TYPE})
+    information = ET.SubElement(ET.SubElement(oms, _q("oms", "Annotations")), _q("oms", "SimulationInformation"))
+    ET.SubElement(
+        information,
+        _q("oms", "FixedStepMaster"),
+        {
+            "description": "oms-ma",
+            "stepSize": repr(step_size),
+            "absoluteTolerance": repr(tolerance),
+            "relativeTolerance": repr(tolerance),
+        },
+    )
     note = ET.SubElement(annotations, _q("ssc", "Annotation"), {"type": ANNOTATION_TYPE})
     ET.SubElement(note, "CoSimulation", annotation)
+    _units_element(root, "ssd", units)
+    ET.SubElement(root, _q("ssd", "DefaultExperiment"), {"startTime": "0.0", "stopTime": repr(stop_time)})
     return _xml(root)
 
 
@@ -282,6 +307,8 @@ def export_ssp(
                     connections,
                     experiment.duration_s,
                     annotation,
+                    sim.communication_step_s,
+                    sim.fmu_tolerance,
                 )
             )
         out = Path(out)
