@@ -783,11 +783,20 @@ CoreStatus core_do_step(Instance *inst, const char *fn, double t, double h) {
     if (!isfinite(t) || !isfinite(h))
         return core_fail(inst, "%s: communication point %g and step %g must be finite", fn, t, h);
     if (!(h > 0.0)) return core_fail(inst, "%s: communicationStepSize %g must be > 0", fn, h);
-    if (!isfinite(t + h) || !(t + h > t))
-        return core_fail(inst, "%s: a step of %g from t = %.17g does not advance time in double precision", fn, h, t);
+    if (!isfinite(t + h))
+        return core_fail(inst, "%s: a step of %g from t = %.17g leaves the finite doubles", fn, h, t);
     if (fabs(t - inst->d.time) > 1e-9 * fmax(1.0, fabs(t)))
         return core_fail(inst, "%s: communication point %.17g does not match the FMU's time %.17g", fn, t,
                          inst->d.time);
+    if (!(t + h > t)) {
+        /* t + h == t in double precision: the end of the step is its start, so the FMU's state there is its
+         * state now. Taken as a no-op that succeeds (docs/fmu.md), so that a master's rounding residue does
+         * not end the run; nothing is integrated and the time stays t. */
+        core_log(inst, CORE_OK, "logCalls",
+                 "%s: a step of %g from t = %.17g does not advance time in double precision: taken as a no-op", fn,
+                 h, t);
+        return CORE_OK;
+    }
     if (update_calculated(inst, fn) != CORE_OK) return CORE_ERROR;
     memcpy(inst->x_backup, inst->d.x, sizeof inst->x_backup);
     memcpy(inst->xd_backup, inst->d.xd, sizeof inst->xd_backup);

@@ -20,7 +20,7 @@
 #include "model_info.h"
 
 #define MS_PER_S 1000.0
-/* the communication step must be a whole number of SNS steps within this relative rounding */
+/* a communication step within this relative rounding of a whole number of SNS steps is divided evenly */
 #define STEP_RATIO_TOLERANCE 1e-9
 
 struct ModelWork {
@@ -96,34 +96,47 @@ const char *model_initialize(ModelWork *m, ModelValues *v) {
     return m->message;
 }
 
+/* one step of the network's integrator of dt ms with the currents held */
+static const char *integrate(ModelWork *m, ModelValues *v, double dt, ModelStep *step) {
+    m->arg[0] = v->xd;
+    m->arg[1] = m->currents;
+    m->arg[2] = v->p;
+    m->arg[3] = &dt;
+    m->res[0] = m->next;
+    if (sns_step(m->arg, m->res, m->iw, m->w, 0) != 0) return "the SNS step cannot be evaluated";
+    memcpy(v->xd, m->next, sizeof m->next);
+    ++step->internal_steps;
+    return NULL;
+}
+
+/* A communication step of h = n·sns_step (within STEP_RATIO_TOLERANCE relative) runs n sub-steps of h / n,
+ * exactly as the Python master steps the network. Any other step (a master's residual last step, or a step
+ * that is not a multiple) runs floor(h / sns_step) whole sub-steps of sns_step and then one partial
+ * sub-step of the remainder r = h - floor(h / sns_step)·sns_step (0 < r < sns_step), with the same
+ * integrator and the same held currents: exponential Euler is exact for any dt with the currents held,
+ * so the partial step is the network's own step, shortened. */
 const char *model_do_step(ModelWork *m, ModelValues *v, double t_end, double h, ModelStep *step) {
     const double h_ms = h * MS_PER_S, dt = v->p[SNS_STEP_PARAMETER];
     const double substeps = round(h_ms / dt);
-    if (substeps < 1.0 || fabs(substeps * dt - h_ms) > STEP_RATIO_TOLERANCE * h_ms) {
-        step->failed_at = v->time;
-        snprintf(m->message, sizeof m->message,
-                 "the communication step %.17g ms is not a whole multiple of the SNS step sns_step = %.17g ms",
-                 h_ms, dt);
-        return m->message;
-    }
+    const int whole = substeps >= 1.0 && fabs(substeps * dt - h_ms) <= STEP_RATIO_TOLERANCE * h_ms;
     if (input_currents(m, v->u) != 0) {
         step->failed_at = v->time;
         return "the input currents cannot be evaluated";
     }
-    /* the same sub-step as the Python master: the communication step divided evenly */
-    const double substep = h_ms / substeps;
-    for (long k = 0; k < (long)substeps; k++) {
-        m->arg[0] = v->xd;
-        m->arg[1] = m->currents;
-        m->arg[2] = v->p;
-        m->arg[3] = &substep;
-        m->res[0] = m->next;
-        if (sns_step(m->arg, m->res, m->iw, m->w, 0) != 0) {
-            step->failed_at = v->time;
-            return "the SNS step cannot be evaluated";
-        }
-        memcpy(v->xd, m->next, sizeof m->next);
-        ++step->internal_steps;
+    const char *failure = NULL;
+    if (whole) {
+        /* the same sub-step as the Python master: the communication step divided evenly */
+        const double substep = h_ms / substeps;
+        for (long k = 0; k < (long)substeps && failure == NULL; k++) failure = integrate(m, v, substep, step);
+    } else {
+        const double full = floor(h_ms / dt);
+        for (long k = 0; k < (long)full && failure == NULL; k++) failure = integrate(m, v, dt, step);
+        const double rest = h_ms - full * dt;
+        if (failure == NULL && rest > 0.0) failure = integrate(m, v, rest, step);
+    }
+    if (failure != NULL) {
+        step->failed_at = v->time;
+        return failure;
     }
     for (int i = 0; i < NXD; i++)
         if (!isfinite(v->xd[i])) {

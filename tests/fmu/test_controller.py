@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy.fmi1 import FMICallException
 
 from fmu.check import check_fmus
 from fmu.freshness import read_build_info
@@ -26,7 +25,7 @@ from pipeline.cosim.master import ClosedLoop
 from pipeline.cosim.two_fmu import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS
 from pipeline.study.experiment import load_experiment, shortened
 from pipeline.study.signals import PLANT_OUTPUTS, input_map
-from tests.fmu.helpers import DISCARD, expect_error, get_values, initialize, set_values
+from tests.fmu.helpers import expect_error, get_values, initialize, set_values
 
 #: the FMU and numpy evaluate the same equations in another order: rounding, far below this
 NEURON_TOL_MV = 1e-9
@@ -192,24 +191,27 @@ def test_initialization_puts_the_network_at_its_steady_state_for_the_inputs_give
 
 
 @pytest.mark.parametrize("version", [2, 3])
-def test_a_step_that_is_not_a_whole_number_of_sns_steps_is_discarded(controllers, version):
+def test_a_step_that_is_not_a_whole_number_of_sns_steps_ends_with_a_partial_sns_step(controllers, version):
+    """1 ms at sns_step = 0.3 ms: three sub-steps of 0.3 ms and a partial one of 0.1 ms, the same as a
+    0.9 ms step (three whole sub-steps) followed by a 0.1 ms step (one partial sub-step); the values against
+    the Python SNS are checked in test_residual_steps.py."""
     fmu = controllers[version]
-    s = fmu.instantiate()
-    set_values(fmu, s, {SNS_STEP: 0.3})
-    initialize(fmu, s)
-    before = get_values(fmu, s, ["Sum_ccw.V", "motor_v_cw"])
-    with pytest.raises(FMICallException) as error:
-        s.doStep(0.0, 0.001)
-    assert error.value.status == DISCARD
-    message = s.message_log.last("DISCARD")
-    assert "is not a whole multiple of the SNS step sns_step = 0.29999999999999999 ms" in message
-    assert get_values(fmu, s, ["Sum_ccw.V", "motor_v_cw"]) == before
-    s.freeInstance()
-    s = fmu.instantiate()
-    set_values(fmu, s, {SNS_STEP: 0.3})
-    initialize(fmu, s)
-    s.doStep(0.0, 0.0009)  # three SNS steps
-    s.freeInstance()
+    names = ["Sum_ccw.V", "Kp.V", "motor_v_cw"]
+    runs = []
+    for steps in [[0.001], [0.0009, 0.0001]]:
+        s = fmu.instantiate()
+        set_values(fmu, s, {SNS_STEP: 0.3})
+        initialize(fmu, s)
+        set_values(fmu, s, {"ankle_angle": 0.03, "tension_cw": 400.0})
+        before = get_values(fmu, s, names)
+        t = 0.0
+        for h in steps:
+            s.doStep(t, h)  # taken: fmpy raises on a discard
+            t += h
+        runs.append(get_values(fmu, s, names))
+        assert runs[-1] != before
+        s.freeInstance()
+    np.testing.assert_allclose(runs[0], runs[1], rtol=0, atol=1e-12)
 
 
 def test_out_of_range_parameters_are_refused(controllers):

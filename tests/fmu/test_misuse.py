@@ -189,12 +189,12 @@ def test_bad_experiment_setups_are_refused(target, setup, fragment):
 @pytest.mark.parametrize(
     ("start", "step", "fragment"),
     [
-        (1e17, 1.0, "does not advance time"),  # 1e17 + 1 == 1e17 in double precision
-        (1e308, 1e308, "does not advance time"),  # the end of the step overflows
+        (1e308, 1e308, "leaves the finite doubles"),  # the end of the step overflows
         (0.0, math.inf, "must be finite"),
     ],
 )
-def test_steps_that_cannot_advance_time_are_refused(target, start, step, fragment):
+def test_steps_whose_end_is_not_finite_are_refused(target, start, step, fragment):
+    # (a step with t + h == t, such as 1.0 at t = 1e17, is a no-op: test_residual_steps.py)
     s = target.fmu.instantiate()
     s.setupExperiment(startTime=start)
     s.enterInitializationMode()

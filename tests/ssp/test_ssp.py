@@ -149,7 +149,9 @@ def test_every_ssd_carries_omsimulators_annotation_first_in_the_system_and_ours_
             "relativeTolerance": experiment.simulation.fmu_tolerance,
         }
     # the reading has teeth: the annotation at the root, or ours first, is what OMSimulator refuses
-    at_root = data.replace(b"</ssd:SystemStructureDescription>", b"<ssd:Annotations/></ssd:SystemStructureDescription>")
+    at_root = data.replace(
+        b"</ssd:SystemStructureDescription>", b"<ssd:Annotations/></ssd:SystemStructureDescription>"
+    )
     with pytest.raises(AssertionError, match="wrong xml schema"):
         _omsimulator_reading(at_root)
     swapped = data.replace(b'type="org.openmodelica"', b'type="x"').replace(

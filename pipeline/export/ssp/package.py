@@ -13,8 +13,8 @@ Archive layout::
 The components are "plant" and "controller"; every connection joins variables of the same name and unit
 (the signal table, pipeline/study/signals.py). The communication step and the FMU tolerance, which SSP 1.0
 cannot state, are in annotations of the system (docs/ssp.md): first OMSimulator's own (type
-OMS_ANNOTATION_TYPE: its fixed-step master, which is how OMSimulator learns the system's type), then ours (type
-ANNOTATION_TYPE). Nothing is annotated at the SSD's root, which OMSimulator refuses.
+OMS_ANNOTATION_TYPE: its fixed-step master, which is how OMSimulator learns the system's type), then ours
+(type ANNOTATION_TYPE). Nothing is annotated at the SSD's root, which OMSimulator refuses.
 """
 
 from __future__ import annotations
@@ -170,7 +170,9 @@ def system_description_xml(
         )
     annotations = ET.SubElement(system, _q("ssd", "Annotations"))
     oms = ET.SubElement(annotations, _q("ssc", "Annotation"), {"type": OMS_ANNOTATION_TYPE})
-    information = ET.SubElement(ET.SubElement(oms, _q("oms", "Annotations")), _q("oms", "SimulationInformation"))
+    information = ET.SubElement(
+        ET.SubElement(oms, _q("oms", "Annotations")), _q("oms", "SimulationInformation")
+    )
     ET.SubElement(
         information,
         _q("oms", "FixedStepMaster"),
