@@ -794,8 +794,7 @@ class FmiCalls(RuleBasedStateMachine):
             and h > 0.0
             and abs(t - inst.time) <= 1e-9 * max(1.0, abs(t))
             and math.isfinite(t + h)
-            and t + h > t
-        )
+        )  # a step with t + h == t is a no-op that returns OK (docs/plant.md)
         status = self.call(inst, "fmi2DoStep", t, h, 1, valid=valid, outcomes={OK, DISCARD})
         if status == OK:
             inst.time = t + h
