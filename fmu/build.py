@@ -330,6 +330,8 @@ def ensure_fmu(name: str, out_dir: Path, modelica_dir: Path = MODELICA_DIR, fmi_
 
 
 UNITY_FILE = "fmu_unity.c"
+#: the date of every archive member (the earliest a zip can hold)
+ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
 
 def write_fmu(
@@ -363,7 +365,11 @@ def write_fmu(
         with zipfile.ZipFile(tmp_fmu, "w", zipfile.ZIP_DEFLATED) as archive:
             for path in sorted(root.rglob("*")):
                 if path.is_file():
-                    archive.write(path, path.relative_to(root).as_posix())
+                    # a fixed date and mode: the archive is a function of its contents (a reproducible build)
+                    entry = zipfile.ZipInfo(path.relative_to(root).as_posix(), date_time=ZIP_DATE)
+                    entry.external_attr = 0o644 << 16
+                    entry.compress_type = zipfile.ZIP_DEFLATED
+                    archive.writestr(entry, path.read_bytes())
         tmp_fmu.replace(fmu_path)
     return fmu_path
 

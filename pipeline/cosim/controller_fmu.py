@@ -10,7 +10,12 @@ Every equation comes from the network's Python code through CasADi, as the compi
 step does (pipeline/cosim/compiled.py): the plant-to-SNS signal map (pipeline.study.signals.InputMap, the
 loop's input_map), the network's `casadi_step` (exponential Euler) for the sub-steps and its
 `casadi_steady_voltage` for the initial steady state. fmu/c/sns_model.c runs them: a communication step of
-h is h / sns_step sub-steps with the inputs held, as the Python master steps the network. The FMU is built
+h that is a whole multiple of sns_step is h / sns_step sub-steps with the inputs held, as the Python master
+steps the network; any other step ends with one partial sub-step of the remainder (docs/ssp.md).
+
+The build is reproducible: resources/build-info.json, which feeds the GUID, records no absolute path (the
+experiment file and the params file by a portable name and the SHA-256 of their content, `portable_file`),
+so the same sources built in another folder give the same GUID, binary and archive. The FMU is built
 on fmu's version-neutral core (fmu.build.write_fmu), as the plants are.
 """
 
@@ -218,18 +223,41 @@ def controller_info(loop, model: ControllerModel) -> str:
     )
 
 
+def portable_file(path: str | Path | None) -> dict | str | None:
+    """A file the build read, recorded without its folder (which would make the build depend on where the
+    checkout or the user's file lies): a built-in file of the installed packages by its path inside them
+    (pipeline/study/experiments/fsa.toml), any other by its name, each with the SHA-256 of its content. A
+    source that is no file (such as "<defaults>") is kept as it is."""
+    if path is None:
+        return None
+    file = Path(path)
+    if not file.is_file():
+        if file.is_absolute():
+            raise ValueError(f"the build reads {file}, which is not a file")
+        return str(path)
+    packages = Path(__file__).resolve().parents[2]  # the folder holding the pipeline package
+    resolved = file.resolve()
+    name = (
+        resolved.relative_to(packages).as_posix()
+        if resolved.is_relative_to(packages / "pipeline")
+        else file.name
+    )
+    return {"file": name, "sha256": hashlib.sha256(resolved.read_bytes()).hexdigest()}
+
+
 def build_record(loop, experiment, free, params_file, plant_fmu) -> dict:
-    """What the controller was built for: resources/build-info.json (also hashed into the GUID)."""
+    """What the controller was built for: resources/build-info.json (also hashed into the GUID). No absolute
+    path: the experiment's and the params file's are recorded by `portable_file`."""
     from pipeline.study.readings import get_reading
 
     spec = loop.network.spec
     return {
         "kind": "sns_controller",
-        "experiment": experiment.to_dict(),
+        "experiment": experiment.to_dict() | {"source": portable_file(experiment.source)},
         "reading": get_reading(experiment.reading).to_dict(),
         "design": loop.design.to_dict(),
         "free_parameters": dict(zip(spec.free_parameter_names(), map(float, free), strict=True)),
-        "params_file": None if params_file is None else str(params_file),
+        "params_file": portable_file(params_file),
         "t_max_N": loop.t_max,
         "plant_constants": loop.plant_constants.__dict__,
         "plant_start_values": experiment.plant_start_values(),
