@@ -7,6 +7,7 @@ fed the same plant signals as the FMU: signals recorded from a closed-loop run o
 from __future__ import annotations
 
 import ctypes
+import hashlib
 import json
 import shutil
 import subprocess
@@ -270,7 +271,10 @@ def test_a_params_file_gives_the_start_values_and_is_recorded(tmp_path, plant_fm
         assert fmu.fmi_version == 3
         assert {name: fmu.start_value(name) for name in STUDY_PSO} == dict(STUDY_PSO)
     record = read_build_info(tmp_path / "SNSController.fmu")
-    assert record["params_file"] == str(params) and record["free_parameters"] == dict(STUDY_PSO)
+    # by its name and content, not its folder (a reproducible build, test_reproducible_build.py)
+    digest = hashlib.sha256(params.read_bytes()).hexdigest()
+    assert record["params_file"] == {"file": "best_params.json", "sha256": digest}
+    assert record["free_parameters"] == dict(STUDY_PSO)
 
 
 def test_a_c_program_steps_the_controller_cleanly_under_valgrind(controller_fmu, tmp_path):
