@@ -97,6 +97,33 @@ def dependency_pattern(model: ExplicitModel) -> list[list[int]]:
     return [sorted(d) for d in deps]
 
 
+def initial_dependency_pattern(model: ExplicitModel, layout: list[Variable]) -> dict[int, list[int]]:
+    """For each variable of Initialization Mode that the model computes (the state derivatives, the algebraic
+    variables, the calculated parameters; by value reference), the value references of the Knowns there it
+    depends on, from the sparsity of their Jacobian: the states (initial="exact": the start values are the
+    initial states, nothing solves for them), the inputs, the parameters and time (a variable of the FMU in
+    FMI 3.0 only)."""
+    vr = {(v.kind, v.index): v.vr for v in layout}
+    columns = (
+        [("state", i) for i in range(model.x.numel())]
+        + [("input", i) for i in range(model.u.numel())]
+        + [("parameter", i) for i in range(model.p.numel())]
+        + [("time", 0)]
+    )
+    rows = (
+        [("derivative", i) for i in range(model.xdot.numel())]
+        + [("algebraic", i) for i in range(model.z.numel())]
+        + [("calculated", i) for i in range(model.p_calc.numel())]
+    )
+    unknowns = ca.vertcat(model.xdot, model.z, model.p_calc)
+    knowns = ca.vertcat(model.x, model.u, model.p, model.time)
+    deps: dict[int, list[int]] = {vr[r]: [] for r in rows}
+    for r, c in zip(*ca.jacobian(unknowns, knowns).sparsity().get_triplet(), strict=True):
+        if columns[c] in vr:  # time has no variable in FMI 2.0
+            deps[vr[rows[r]]].append(vr[columns[c]])
+    return {k: sorted(v) for k, v in deps.items()}
+
+
 def _c_array(name: str, values: list[float]) -> str:
     body = ", ".join(c_double(v) for v in values) if values else "0"
     return f"static const double {name}[LEN({len(values)})] = {{{body}}};\n"
@@ -297,7 +324,14 @@ def build_fmu(name: str, out_dir: Path, modelica_dir: Path = MODELICA_DIR, fmi_v
         model, model.source.class_name, identifier, guid, functions, layout, model_exchange=True
     )
     xml = model_description_xml(
-        model.source, guid, layout, dependency_pattern(model), [UNITY_FILE], tool_name(), fmi_version
+        model.source,
+        guid,
+        layout,
+        dependency_pattern(model),
+        [UNITY_FILE],
+        tool_name(),
+        fmi_version,
+        initial_dependencies=initial_dependency_pattern(model, layout),
     )
     build_info = {
         "class_name": model.source.class_name,

@@ -115,10 +115,15 @@ def model_description_xml(
     fmi_version: int,
     model_exchange: bool = True,
     derivatives: bool = True,
+    initial_dependencies: dict[int, list[int]] | None = None,
 ) -> str:
     """The modelDescription.xml text. `dependencies[i]` lists the (x, u) indices unknown i depends on, for
     the unknowns (state derivatives, then algebraic variables). `model_exchange`: offer that interface
-    besides co-simulation; `derivatives`: the FMU provides directional (and adjoint) derivatives."""
+    besides co-simulation; `derivatives`: the FMU provides directional (and adjoint) derivatives.
+    `initial_dependencies`: for each initial unknown's value reference, the value references of the Knowns
+    of Initialization Mode it depends on (the FMI standard's Knowns there: inputs, variables with
+    initial="exact" such as parameters and exact states, and the independent variable); without it the
+    initial unknowns declare no dependencies (a master must assume they depend on every Known)."""
     header = {"fmiVersion": f"{fmi_version}.0", "modelName": src.class_name}
     header["guid" if fmi_version == 2 else "instantiationToken"] = guid
     header |= {
@@ -178,12 +183,46 @@ def model_description_xml(
         else:
             ET.SubElement(model_variables, element_type, common | _variable_attributes(v, fmi_version))
 
-    _model_structure(root, layout, dependencies, fmi_version)
+    _model_structure(root, layout, dependencies, fmi_version, initial_dependencies)
     ET.indent(root, space="  ")
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
 
-def _model_structure(root, layout: list[Variable], dependencies: list[list[int]], fmi_version: int) -> None:
+def is_initial_known(v: Variable) -> bool:
+    """A Known of Initialization Mode (FMI 2.0 InitialUnknowns, FMI 3.0 InitialUnknown): an input, the
+    independent variable, or a variable with initial="exact" (a parameter's default initial is exact)."""
+    if v.causality in ("input", "independent"):
+        return True
+    return (v.initial or ("exact" if v.causality == "parameter" else None)) == "exact"
+
+
+def _checked_initial_dependencies(
+    layout: list[Variable], initial: list[Variable], given: dict[int, list[int]]
+) -> dict[int, list[int]]:
+    """The dependencies `given` (for the initial unknowns at least; others are not listed) of each initial
+    unknown, each dependency a Known of Initialization Mode, sorted."""
+    missing = sorted(v.name for v in initial if v.vr not in given)
+    if missing:
+        raise ValueError(f"initial dependencies: none given for the initial unknowns {missing}")
+    checked = {}
+    for vr, knowns in ((v.vr, given[v.vr]) for v in initial):
+        bad = [layout[k].name for k in knowns if not is_initial_known(layout[k])]
+        if bad:
+            raise ValueError(
+                f"initial dependencies of {layout[vr].name}: {bad} are not Knowns of Initialization Mode "
+                '(an input, the independent variable or a variable with initial="exact")'
+            )
+        checked[vr] = sorted(set(knowns))
+    return checked
+
+
+def _model_structure(
+    root,
+    layout: list[Variable],
+    dependencies: list[list[int]],
+    fmi_version: int,
+    initial_dependencies: dict[int, list[int]] | None = None,
+) -> None:
     """Outputs, state derivatives and initial unknowns with their dependencies from the Jacobian's sparsity.
 
     FMI 2.0 refers to variables by their 1-based index in ModelVariables, FMI 3.0 by value reference."""
@@ -208,6 +247,17 @@ def _model_structure(root, layout: list[Variable], dependencies: list[list[int]]
     derivatives = [v for v in layout if v.kind == "derivative"]
     initial = [v for v in outputs if v.kind == "algebraic"] + derivatives
     initial += [v for v in layout if v.kind == "calculated"]
+    initial_deps = None
+    if initial_dependencies is not None:
+        initial_deps = _checked_initial_dependencies(layout, initial, initial_dependencies)
+
+    def initial_unknown(v: Variable) -> dict[str, str]:
+        attributes = {attribute: ref(v)}
+        if initial_deps is not None:
+            # FMI 2.0 and 3.0 order the list by index / value reference; both follow the value references
+            attributes["dependencies"] = " ".join(ref(layout[k]) for k in initial_deps[v.vr])
+        return attributes
+
     structure = ET.SubElement(root, "ModelStructure")
     if fmi_version == 2:
         if ordered:  # the schema forbids an empty Outputs element
@@ -225,7 +275,7 @@ def _model_structure(root, layout: list[Variable], dependencies: list[list[int]]
         if initial:
             init = ET.SubElement(structure, "InitialUnknowns")
             for v in sorted(initial, key=lambda v: v.vr):
-                ET.SubElement(init, "Unknown", {attribute: ref(v)})
+                ET.SubElement(init, "Unknown", initial_unknown(v))
         return
     for v in ordered:
         ET.SubElement(structure, "Output", {attribute: ref(v), "dependencies": depends_on(output_deps[v.vr])})
@@ -236,4 +286,4 @@ def _model_structure(root, layout: list[Variable], dependencies: list[list[int]]
             {attribute: ref(v), "dependencies": depends_on(unknown_row(v))},
         )
     for v in sorted(initial, key=lambda v: v.vr):
-        ET.SubElement(structure, "InitialUnknown", {attribute: ref(v)})
+        ET.SubElement(structure, "InitialUnknown", initial_unknown(v))

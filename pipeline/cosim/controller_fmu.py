@@ -143,8 +143,8 @@ def controller_model(loop, free: np.ndarray, initial_inputs: np.ndarray) -> Cont
             )
     info[SNS_STEP] = VariableInfo(
         SNS_STEP,
-        "step of the network's integrator (exponential Euler); the communication step must be a whole "
-        "multiple of it",
+        "step of the network's integrator (exponential Euler); a communication step that is not a whole "
+        "multiple of it ends with a partial step of the remainder",
         unit="ms",
         minimum=SNS_STEP_RANGE[0],
         maximum=SNS_STEP_RANGE[1],
@@ -203,6 +203,43 @@ def controller_functions(loop) -> list[ca.Function]:
         loop.network.casadi_step(),
         loop.network.casadi_steady_voltage(),
     ]
+
+
+def initial_dependencies(loop, model: ControllerModel, layout, functions) -> dict[int, list[int]]:
+    """The Knowns of Initialization Mode each output depends on there (by value reference). At the end of
+    initialization the voltages are the fixed point V = V_inf(V, I(u), p) (sns_model.c), so an output, the
+    voltage of a motor neuron, depends on the inputs and parameters that reach that neuron's V_inf directly
+    or through the voltages it depends on: the closure of V_inf's sparsity in V, applied to its sparsity in
+    u and p. The voltages' start values (initial="approx") are no Knowns: the iteration merely starts
+    there."""
+    from pipeline.study.signals import SNS_TO_PLANT
+
+    currents_of, _, steady = functions
+    n, n_u = len(model.discrete_states), len(model.inputs)
+    V, u = ca.SX.sym("V", n), ca.SX.sym("u", n_u)
+    p = ca.SX.sym("p", steady.size1_in(2))
+    v_inf = steady(V, currents_of(u), p)
+
+    def pattern(wrt):
+        return np.array(ca.DM(ca.jacobian(v_inf, wrt).sparsity(), 1)) != 0
+
+    through = pattern(V)
+    reach = np.eye(n, dtype=bool)  # reach[i, j]: V_i depends on V_j through the iteration
+    while True:
+        grown = reach | ((reach.astype(int) @ through.astype(int)) > 0)
+        if (grown == reach).all():
+            break
+        reach = grown
+    on_u = (reach.astype(int) @ pattern(u).astype(int)) > 0
+    on_p = (reach.astype(int) @ pattern(p).astype(int)) > 0
+    vr = {(v.kind, v.index): v.vr for v in layout}
+    output_neurons = [loop.network.index(loop.network.spec.outputs[s.sns_side]) for s in SNS_TO_PLANT]
+    deps = {}
+    for j, neuron in enumerate(output_neurons):
+        knowns = [vr[("input", i)] for i in np.flatnonzero(on_u[neuron])]
+        knowns += [vr[("parameter", k)] for k in np.flatnonzero(on_p[neuron])]
+        deps[vr[("algebraic", j)]] = sorted(knowns)
+    return deps
 
 
 def controller_info(loop, model: ControllerModel) -> str:
@@ -346,6 +383,7 @@ def build_controller_fmu(
         fmi_version,
         model_exchange=False,
         derivatives=False,
+        initial_dependencies=initial_dependencies(loop, model, layout, functions),
     )
     info = model_info_header(model, IDENTIFIER, IDENTIFIER, guid, functions, layout, False, extra)
     record |= {

@@ -107,12 +107,18 @@ def test_the_fmi3_model_structure_is_the_fmi2_one(plant_fmus):
     md2, md3 = (read_model_description(str(plant_fmus[v])) for v in (2, 3))
 
     def structure(md):
+        # FMI 3.0's initial unknowns also list the independent variable, which FMI 2.0 has no variable for
         return [
-            [(u.variable.name, sorted(d.name for d in (u.dependencies or []))) for u in group]
+            [
+                (u.variable.name, sorted(d.name for d in (u.dependencies or []) if d.name != "time"))
+                for u in group
+            ]
             for group in (md.outputs, md.derivatives, md.initialUnknowns)
         ]
 
     assert structure(md2) == structure(md3)
+    on_time = {u.variable.name for u in md3.initialUnknowns if "time" in {d.name for d in u.dependencies}}
+    assert "platform_angle" in on_time and "body_angle" not in on_time
 
 
 def test_co_simulation_is_bit_identical_to_fmi2(plant_fmus):
