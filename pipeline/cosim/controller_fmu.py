@@ -322,10 +322,24 @@ def controller_documentation(record: dict, model: ControllerModel, fmi_version: 
         "sns_step and then one partial sub-step of the remainder, with the same integrator. A step too "
         "small to advance time in double precision (t + h == t) is a no-op that returns OK. "
         "Initialization puts the network at its steady state for the inputs given then.</p>"
+        "<p>Parameter ranges, enforced (a value outside is refused, naming it): tonic currents "
+        f"{_range('I_tonic')} nA, reversal potentials {_range('E_s')} mV, maximum conductances "
+        f"{_range('g_max')} uS, sns_step [{SNS_STEP_RANGE[0]:g}, {SNS_STEP_RANGE[1]:g}] ms. The experiment "
+        f"runs the plant at relative tolerance {experiment['simulation']['fmu_tolerance']:g}; a master "
+        "that gives the plant its own default tolerance changes the closed loop's results.</p>"
         "<table border='1'><tr><th>name</th><th>unit</th><th>description</th></tr>"
         + rows
         + "</table></body></html>\n"
     )
+
+
+def _range(field: str) -> str:
+    """The range of the free parameters of a field (I_tonic, E_s, g_max), as "[low, high]"."""
+    ranges = {FREE_PARAMETER_RANGES[n] for n in FREE_PARAMETER_RANGES if n.endswith("." + field)}
+    if len(ranges) != 1:
+        raise ValueError(f"the free parameters of field {field} have the ranges {sorted(ranges)}, not one")
+    ((low, high),) = ranges
+    return f"[{low:g}, {high:g}]"
 
 
 def build_controller_fmu(

@@ -53,6 +53,12 @@ ANNOTATION_TYPE = "balance-fmu.cosimulation"
 #: OMSimulator's vendor annotation: it reads a system's type (and its master's step) only from the first
 #: ssc:Annotation inside ssd:System's ssd:Annotations, and only when that one has this type
 OMS_ANNOTATION_TYPE = "org.openmodelica"
+#: the default experiment's note on the tolerance (docs/ssp.md, "Tolerance")
+TOLERANCE_NOTE = (
+    "run the plant at this relative tolerance (fmi2SetupExperiment / fmi3EnterInitializationMode): the "
+    "study's results are at it, and a tool's own default changes them (1e-4 puts the body angle about "
+    "2e-4 deg off at 60 s)"
+)
 FMU_MIME = "application/x-fmu-sharedlibrary"
 BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
@@ -186,7 +192,21 @@ def system_description_xml(
     note = ET.SubElement(annotations, _q("ssc", "Annotation"), {"type": ANNOTATION_TYPE})
     ET.SubElement(note, "CoSimulation", annotation)
     _units_element(root, "ssd", units)
-    ET.SubElement(root, _q("ssd", "DefaultExperiment"), {"startTime": "0.0", "stopTime": repr(stop_time)})
+    experiment = ET.SubElement(
+        root, _q("ssd", "DefaultExperiment"), {"startTime": "0.0", "stopTime": repr(stop_time)}
+    )
+    # SSP 1.0's default experiment has no tolerance: a note says which one the results need
+    notes = ET.SubElement(ET.SubElement(experiment, _q("ssd", "Annotations")), _q("ssc", "Annotation"))
+    notes.set("type", ANNOTATION_TYPE)
+    ET.SubElement(
+        notes,
+        "Tolerance",
+        {
+            "relative": repr(tolerance),
+            "component": PLANT,
+            "note": TOLERANCE_NOTE,
+        },
+    )
     return _xml(root)
 
 
