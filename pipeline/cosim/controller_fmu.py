@@ -10,7 +10,12 @@ Every equation comes from the network's Python code through CasADi, as the compi
 step does (pipeline/cosim/compiled.py): the plant-to-SNS signal map (pipeline.study.signals.InputMap, the
 loop's input_map), the network's `casadi_step` (exponential Euler) for the sub-steps and its
 `casadi_steady_voltage` for the initial steady state. fmu/c/sns_model.c runs them: a communication step of
-h is h / sns_step sub-steps with the inputs held, as the Python master steps the network. The FMU is built
+h that is a whole multiple of sns_step is h / sns_step sub-steps with the inputs held, as the Python master
+steps the network; any other step ends with one partial sub-step of the remainder (docs/ssp.md).
+
+The build is reproducible: resources/build-info.json, which feeds the GUID, records no absolute path (the
+experiment file and the params file by a portable name and the SHA-256 of their content, `portable_file`),
+so the same sources built in another folder give the same GUID, binary and archive. The FMU is built
 on fmu's version-neutral core (fmu.build.write_fmu), as the plants are.
 """
 
@@ -139,8 +144,8 @@ def controller_model(loop, free: np.ndarray, initial_inputs: np.ndarray) -> Cont
             )
     info[SNS_STEP] = VariableInfo(
         SNS_STEP,
-        "step of the network's integrator (exponential Euler); the communication step must be a whole "
-        "multiple of it",
+        "step of the network's integrator (exponential Euler); a communication step that is not a whole "
+        "multiple of it ends with a partial step of the remainder",
         unit="ms",
         minimum=SNS_STEP_RANGE[0],
         maximum=SNS_STEP_RANGE[1],
@@ -201,6 +206,43 @@ def controller_functions(loop) -> list[ca.Function]:
     ]
 
 
+def initial_dependencies(loop, model: ControllerModel, layout, functions) -> dict[int, list[int]]:
+    """The Knowns of Initialization Mode each output depends on there (by value reference). At the end of
+    initialization the voltages are the fixed point V = V_inf(V, I(u), p) (sns_model.c), so an output, the
+    voltage of a motor neuron, depends on the inputs and parameters that reach that neuron's V_inf directly
+    or through the voltages it depends on: the closure of V_inf's sparsity in V, applied to its sparsity in
+    u and p. The voltages' start values (initial="approx") are no Knowns: the iteration merely starts
+    there."""
+    from pipeline.study.signals import SNS_TO_PLANT
+
+    currents_of, _, steady = functions
+    n, n_u = len(model.discrete_states), len(model.inputs)
+    V, u = ca.SX.sym("V", n), ca.SX.sym("u", n_u)
+    p = ca.SX.sym("p", steady.size1_in(2))
+    v_inf = steady(V, currents_of(u), p)
+
+    def pattern(wrt):
+        return np.array(ca.DM(ca.jacobian(v_inf, wrt).sparsity(), 1)) != 0
+
+    through = pattern(V)
+    reach = np.eye(n, dtype=bool)  # reach[i, j]: V_i depends on V_j through the iteration
+    while True:
+        grown = reach | ((reach.astype(int) @ through.astype(int)) > 0)
+        if (grown == reach).all():
+            break
+        reach = grown
+    on_u = (reach.astype(int) @ pattern(u).astype(int)) > 0
+    on_p = (reach.astype(int) @ pattern(p).astype(int)) > 0
+    vr = {(v.kind, v.index): v.vr for v in layout}
+    output_neurons = [loop.network.index(loop.network.spec.outputs[s.sns_side]) for s in SNS_TO_PLANT]
+    deps = {}
+    for j, neuron in enumerate(output_neurons):
+        knowns = [vr[("input", i)] for i in np.flatnonzero(on_u[neuron])]
+        knowns += [vr[("parameter", k)] for k in np.flatnonzero(on_p[neuron])]
+        deps[vr[("algebraic", j)]] = sorted(knowns)
+    return deps
+
+
 def controller_info(loop, model: ControllerModel) -> str:
     """The controller's own definitions in model_info.h (sns_model.c reads them)."""
     from pipeline.sns.network import STEADY_STATE_TOL_MV
@@ -219,18 +261,41 @@ def controller_info(loop, model: ControllerModel) -> str:
     )
 
 
+def portable_file(path: str | Path | None) -> dict | str | None:
+    """A file the build read, recorded without its folder (which would make the build depend on where the
+    checkout or the user's file lies): a built-in file of the installed packages by its path inside them
+    (pipeline/study/experiments/fsa.toml), any other by its name, each with the SHA-256 of its content. A
+    source that is no file (such as "<defaults>") is kept as it is."""
+    if path is None:
+        return None
+    file = Path(path)
+    if not file.is_file():
+        if file.is_absolute():
+            raise ValueError(f"the build reads {file}, which is not a file")
+        return str(path)
+    packages = Path(__file__).resolve().parents[2]  # the folder holding the pipeline package
+    resolved = file.resolve()
+    name = (
+        resolved.relative_to(packages).as_posix()
+        if resolved.is_relative_to(packages / "pipeline")
+        else file.name
+    )
+    return {"file": name, "sha256": hashlib.sha256(resolved.read_bytes()).hexdigest()}
+
+
 def build_record(loop, experiment, free, params_file, plant_fmu) -> dict:
-    """What the controller was built for: resources/build-info.json (also hashed into the GUID)."""
+    """What the controller was built for: resources/build-info.json (also hashed into the GUID). No absolute
+    path: the experiment's and the params file's are recorded by `portable_file`."""
     from pipeline.study.readings import get_reading
 
     spec = loop.network.spec
     return {
         "kind": "sns_controller",
-        "experiment": experiment.to_dict(),
+        "experiment": experiment.to_dict() | {"source": portable_file(experiment.source)},
         "reading": get_reading(experiment.reading).to_dict(),
         "design": loop.design.to_dict(),
         "free_parameters": dict(zip(spec.free_parameter_names(), map(float, free), strict=True)),
-        "params_file": None if params_file is None else str(params_file),
+        "params_file": portable_file(params_file),
         "t_max_N": loop.t_max,
         "plant_constants": loop.plant_constants.__dict__,
         "plant_start_values": experiment.plant_start_values(),
@@ -252,13 +317,30 @@ def controller_documentation(record: dict, model: ControllerModel, fmi_version: 
         f"built for experiment <code>{experiment['name']}</code> under reading "
         f"<code>{experiment['reading']}</code> (resources/build-info.json records the design, the reading "
         "and the plant values). Connect its inputs to the plant's outputs of the same names and its outputs "
-        "to the plant's motor-voltage inputs. Each communication step runs communication step / sns_step "
-        "exponential-Euler sub-steps with the inputs held; the communication step must be a whole multiple "
-        "of sns_step. Initialization puts the network at its steady state for the inputs given then.</p>"
+        "to the plant's motor-voltage inputs. Each communication step h runs exponential-Euler sub-steps "
+        "with the inputs held: when h is a whole multiple n of sns_step (within 1e-9 relative), n sub-steps "
+        "of h / n; otherwise (such as a master's residual last step) floor(h / sns_step) sub-steps of "
+        "sns_step and then one partial sub-step of the remainder, with the same integrator. A step too "
+        "small to advance time in double precision (t + h == t) is a no-op that returns OK. "
+        "Initialization puts the network at its steady state for the inputs given then.</p>"
+        "<p>Parameter ranges, enforced (a value outside is refused, naming it): tonic currents "
+        f"{_range('I_tonic')} nA, reversal potentials {_range('E_s')} mV, maximum conductances "
+        f"{_range('g_max')} uS, sns_step [{SNS_STEP_RANGE[0]:g}, {SNS_STEP_RANGE[1]:g}] ms. The experiment "
+        f"runs the plant at relative tolerance {experiment['simulation']['fmu_tolerance']:g}; a master "
+        "that gives the plant its own default tolerance changes the closed loop's results.</p>"
         "<table border='1'><tr><th>name</th><th>unit</th><th>description</th></tr>"
         + rows
         + "</table></body></html>\n"
     )
+
+
+def _range(field: str) -> str:
+    """The range of the free parameters of a field (I_tonic, E_s, g_max), as "[low, high]"."""
+    ranges = {FREE_PARAMETER_RANGES[n] for n in FREE_PARAMETER_RANGES if n.endswith("." + field)}
+    if len(ranges) != 1:
+        raise ValueError(f"the free parameters of field {field} have the ranges {sorted(ranges)}, not one")
+    ((low, high),) = ranges
+    return f"[{low:g}, {high:g}]"
 
 
 def build_controller_fmu(
@@ -316,6 +398,7 @@ def build_controller_fmu(
         fmi_version,
         model_exchange=False,
         derivatives=False,
+        initial_dependencies=initial_dependencies(loop, model, layout, functions),
     )
     info = model_info_header(model, IDENTIFIER, IDENTIFIER, guid, functions, layout, False, extra)
     record |= {
