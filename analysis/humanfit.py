@@ -37,7 +37,7 @@ from pipeline.study.balance import FREE_PARAMETER_RANGES, HUMAN_FIT_OPTIONS, bui
 from pipeline.study.experiment import Experiment, shortened
 from pipeline.study.profile import DEFAULT_TONIC_RANGE
 from pipeline.study.protocol import HUMAN_AMPLITUDES_DEG, HUMAN_PRTS_STATES, Condition
-from pipeline.study.readings import UNKNOWN_BY_NAME, UNKNOWNS, Unknown
+from pipeline.study.readings import STRUCTURE_VALUES, UNKNOWN_BY_NAME, UNKNOWNS, Unknown
 
 #: the z of a band whose coherence is 0: four SD from people, in gain and in phase
 Z_INCOHERENT = 4.0
@@ -52,60 +52,10 @@ TONIC_DRIVE = UNKNOWN_BY_NAME["sum_bias_nA"]
 FITTED_UNKNOWNS = tuple(
     u for u in UNKNOWNS if u.target == "design" and not u.is_choice and u.name != TONIC_DRIVE.name
 )
-#: each option of the fit (HUMAN_FIT_OPTIONS): the BalanceDesign values it moves, over these ranges. An
-#: option that is off leaves its values at the design's (the structure off, the reading's tonic drive).
-OPTION_PARAMETERS: dict[str, tuple[Unknown, ...]] = {
-    "transport_delay": (
-        Unknown(
-            "transport_delay_ms",
-            "design",
-            "people's sensorimotor delay, 0.1-0.15 s (Peterka 2002; the shipped IC-model tables)",
-            "ms",
-            low=100.0,
-            high=150.0,
-        ),
-    ),
-    "slow_torque_feedback": (
-        Unknown(
-            "slow_torque_tau_ms",
-            "design",
-            "the torque feedback's low-pass in Peterka's and Pasma's models, 10-20 s",
-            "ms",
-            low=10000.0,
-            high=20000.0,
-        ),
-        Unknown(
-            "slow_torque_gain", "design", "the path's gain onto the error neuron", "", low=0.05, high=4.0
-        ),
-    ),
-    "vestibular": (
-        Unknown(
-            "vestibular_gain",
-            "design",
-            "the graviceptive channel's weight beside the proprioceptive one",
-            "",
-            low=0.1,
-            high=3.0,
-        ),
-        Unknown(
-            "reweighting_ratio",
-            "design",
-            "the proprioceptive weight's scale at a conflict of R (1: no reweighting)",
-            "",
-            low=0.05,
-            high=1.0,
-        ),
-        Unknown(
-            "reweighting_tau_ms",
-            "design",
-            "how slowly the conflict (the tilt's size) is sensed",
-            "ms",
-            low=500.0,
-            high=10000.0,
-        ),
-    ),
-    "tonic_drive": (TONIC_DRIVE,),
-}
+#: each option of the fit (HUMAN_FIT_OPTIONS): the BalanceDesign values it moves, over these ranges (the
+#: structure options' own, pipeline.study.readings.STRUCTURE_VALUES, and the tonic drive). An option that is
+#: off leaves its values at the design's (the structure off, the reading's tonic drive).
+OPTION_PARAMETERS: dict[str, tuple[Unknown, ...]] = {**STRUCTURE_VALUES, "tonic_drive": (TONIC_DRIVE,)}
 assert tuple(OPTION_PARAMETERS) == HUMAN_FIT_OPTIONS
 #: the synapse parameters' search half-band around the seed (fraction)
 SYNAPSE_BAND = 0.5

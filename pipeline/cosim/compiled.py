@@ -42,7 +42,7 @@ from pipeline.run.provenance import file_sha256
 from pipeline.sns.model import SpecError
 from pipeline.sns.network import CompiledNetwork
 from pipeline.study.balance import BalanceDesign, build_balance_network, tension_gain_for
-from pipeline.study.readings import UNKNOWN_BY_NAME, UNKNOWNS
+from pipeline.study.readings import STRUCTURE_VALUES, UNKNOWNS, Unknown
 from pipeline.study.signals import PLANT_OUTPUTS, input_map
 
 log = logging.getLogger("pipeline.cosim.compiled")
@@ -81,14 +81,20 @@ def _design_numbers(design: BalanceDesign, t_max: float) -> tuple[np.ndarray, di
 _PROBE_T_MAX_N = 1000.0
 
 
+def _continuous_design_values() -> tuple[Unknown, ...]:
+    """The continuous design values a search moves: the readings' unknowns and the structure options'."""
+    readings = tuple(u for u in UNKNOWNS if u.target == "design" and not u.is_choice)
+    return readings + tuple(u for values in STRUCTURE_VALUES.values() for u in values)
+
+
 @functools.lru_cache(maxsize=64)
 def _runtime_numbers(design_json: str) -> RuntimeNumbers:
     design = BalanceDesign(**json.loads(design_json))
     t_max = _PROBE_T_MAX_N
     a, numbers = _design_numbers(design, t_max)
     map_entries, network_entries = set(), set()
-    for name in (u.name for u in UNKNOWNS if u.target == "design" and not u.is_choice):
-        unknown = UNKNOWN_BY_NAME[name]
+    for unknown in _continuous_design_values():
+        name = unknown.name
         for value in (unknown.low, unknown.high):
             try:
                 a_moved, moved = _design_numbers(dataclasses.replace(design, **{name: value}), t_max)
@@ -103,8 +109,8 @@ def _runtime_numbers(design_json: str) -> RuntimeNumbers:
 
 
 def runtime_numbers(loop: ClosedLoop) -> RuntimeNumbers:
-    """The numbers the continuous design unknowns of the readings (pipeline/study/readings.py) move, found
-    by moving each to both ends of its range: the entries of the current map and of the network that
+    """The numbers the continuous design values move (the readings' unknowns and the structure options'
+    values, pipeline/study/readings.py), found by moving each to both ends of its range: the entries of the current map and of the network that
     change. Which entries are inputs never changes a result, only which designs share a library."""
     fields = {f.name: getattr(loop.design, f.name) for f in dataclasses.fields(BalanceDesign)}
     fields["free_parameters"] = dict(fields["free_parameters"])

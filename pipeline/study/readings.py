@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
 
-from pipeline.study.balance import WIRING_CHOICES, BalanceDesign
+from pipeline.study.balance import STRUCTURE_OPTIONS, WIRING_CHOICES, BalanceDesign
 
 READINGS_FILE = Path(__file__).resolve().parent / "readings.toml"
 DEFAULT_READING = "default"
@@ -206,6 +206,63 @@ UNKNOWNS: tuple[Unknown, ...] = (
     ),
 )
 UNKNOWN_BY_NAME: Mapping[str, Unknown] = MappingProxyType({u.name: u for u in UNKNOWNS})
+#: the values of each structure option of the network (balance.STRUCTURE_OPTIONS, docs/sns.md 5.6), over the
+#: ranges the human literature gives them: what the fit to people moves (analysis/humanfit.py), and numbers
+#: the compiled search path takes as inputs (so that a fit compiles one library, not one per candidate)
+STRUCTURE_VALUES: Mapping[str, tuple[Unknown, ...]] = MappingProxyType(
+    {
+        "transport_delay": (
+            Unknown(
+                "transport_delay_ms",
+                "design",
+                "people's sensorimotor delay, 0.1-0.15 s (Peterka 2002; the shipped IC-model tables)",
+                "ms",
+                low=100.0,
+                high=150.0,
+            ),
+        ),
+        "slow_torque_feedback": (
+            Unknown(
+                "slow_torque_tau_ms",
+                "design",
+                "the torque feedback's low-pass in Peterka's and Pasma's models, 10-20 s",
+                "ms",
+                low=10000.0,
+                high=20000.0,
+            ),
+            Unknown(
+                "slow_torque_gain", "design", "the path's gain onto the error neuron", "", low=0.05, high=4.0
+            ),
+        ),
+        "vestibular": (
+            Unknown(
+                "vestibular_gain",
+                "design",
+                "the graviceptive channel's weight beside the proprioceptive one",
+                "",
+                low=0.1,
+                high=3.0,
+            ),
+            Unknown(
+                "reweighting_ratio",
+                "design",
+                "the proprioceptive weight's scale at a conflict of R (1: no reweighting)",
+                "",
+                low=0.05,
+                high=1.0,
+            ),
+            Unknown(
+                "reweighting_tau_ms",
+                "design",
+                "how slowly the conflict (the tilt's size) is sensed",
+                "ms",
+                low=500.0,
+                high=10000.0,
+            ),
+        ),
+    }
+)
+assert tuple(STRUCTURE_VALUES) == STRUCTURE_OPTIONS
 DESIGN_UNKNOWNS = tuple(u.name for u in UNKNOWNS if u.target == "design")
 PLANT_UNKNOWNS = tuple(u.name for u in UNKNOWNS if u.target == "plant")
 

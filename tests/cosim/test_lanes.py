@@ -136,3 +136,24 @@ def test_designs_of_one_wiring_share_a_library_and_each_matches_the_python_maste
     shunt = dataclasses.replace(base, design={**base.design, "gain_wiring": "shunt"})
     with CompiledClosedLoop(plant_fmu, shunt, 1) as loop:
         assert compiled._code_key(loop, loop.runtime) != keys[0]
+
+
+def test_structured_designs_share_a_library_across_the_structure_values(plant_fmu):
+    """The fit to people moves the structure options' values (STRUCTURE_VALUES) with every candidate: they
+    are inputs of one library, not constants compiled per candidate, and each design still matches the
+    Python master."""
+    on = {"transport_delay_ms": 110.0, "slow_torque_tau_ms": 12000.0, "slow_torque_gain": 0.5}
+    on |= {"vestibular_gain": 0.5, "reweighting_ratio": 0.5, "reweighting_tau_ms": 2000.0}
+    moved = {name: value * 1.2 for name, value in on.items()}
+    base = experiment(3.0)
+    keys = []
+    for values in (on, moved):
+        x = dataclasses.replace(base, design={**base.design, **values})
+        with ClosedLoop(plant_fmu, x, 2) as python_loop, CompiledClosedLoop(plant_fmu, x, 2) as loop:
+            sets = parameter_sets(python_loop, 2)
+            expected, got = python_loop.run(sets), loop.run(sets)
+            keys.append(compiled._code_key(loop, loop.runtime))
+        np.testing.assert_allclose(
+            got.data["body_angle_deg"], expected.data["body_angle_deg"], rtol=0, atol=ANGLE_TOL_DEG
+        )
+    assert keys[0] == keys[1]
