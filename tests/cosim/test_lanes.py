@@ -122,16 +122,7 @@ def test_designs_of_one_wiring_share_a_library_and_each_matches_the_python_maste
     moved = {"sum_bias_nA": 2.0, "theta_gain_nA_per_deg": 1.3, "tension_at_t_max_mV": 11.0}
     moved |= {"tau_delay_ms": 60.0, "tau_product_ms": 9.0, "tau_slow_ms": 50.0}
     base = experiment(3.0)
-    other = dataclasses.replace(base, design={**base.design, **moved})
-    keys = []
-    for x in (base, other):
-        with ClosedLoop(plant_fmu, x, 2) as python_loop, CompiledClosedLoop(plant_fmu, x, 2) as loop:
-            sets = parameter_sets(python_loop, 2)
-            expected, got = python_loop.run(sets), loop.run(sets)
-            keys.append(compiled._code_key(loop, loop.runtime))
-        np.testing.assert_allclose(
-            got.data["body_angle_deg"], expected.data["body_angle_deg"], rtol=0, atol=ANGLE_TOL_DEG
-        )
+    keys = _code_keys_matching_the_master(plant_fmu, base, {}, moved)
     assert keys[0] == keys[1]
     shunt = dataclasses.replace(base, design={**base.design, "gain_wiring": "shunt"})
     with CompiledClosedLoop(plant_fmu, shunt, 1) as loop:
@@ -145,9 +136,15 @@ def test_structured_designs_share_a_library_across_the_structure_values(plant_fm
     on = {"transport_delay_ms": 110.0, "slow_torque_tau_ms": 12000.0, "slow_torque_gain": 0.5}
     on |= {"vestibular_gain": 0.5, "reweighting_ratio": 0.5, "reweighting_tau_ms": 2000.0}
     moved = {name: value * 1.2 for name, value in on.items()}
-    base = experiment(3.0)
+    keys = _code_keys_matching_the_master(plant_fmu, experiment(3.0), on, moved)
+    assert keys[0] == keys[1]
+
+
+def _code_keys_matching_the_master(plant_fmu, base, *design_changes) -> list[str]:
+    """The compiled library's key of each design (``base`` with each change), after checking its run
+    against the Python master's."""
     keys = []
-    for values in (on, moved):
+    for values in design_changes:
         x = dataclasses.replace(base, design={**base.design, **values})
         with ClosedLoop(plant_fmu, x, 2) as python_loop, CompiledClosedLoop(plant_fmu, x, 2) as loop:
             sets = parameter_sets(python_loop, 2)
@@ -156,4 +153,4 @@ def test_structured_designs_share_a_library_across_the_structure_values(plant_fm
         np.testing.assert_allclose(
             got.data["body_angle_deg"], expected.data["body_angle_deg"], rtol=0, atol=ANGLE_TOL_DEG
         )
-    assert keys[0] == keys[1]
+    return keys
