@@ -184,9 +184,17 @@ def model_info_header(
     return text
 
 
-UNITY_SOURCE = """/* One translation unit: the generated model code, the model kind, the integrator and
- * the core become internal, so the binary exports the FMI functions only, whichever compiler flags
- * rebuild it. The system headers come first so that their declarations keep default visibility. */
+#: the macro that prefixes the FMI functions' names when an FMU's sources are compiled into a program with
+#: other FMUs (the standard's fmi2Functions.h / fmi3Functions.h read it)
+FUNCTION_PREFIX = {2: "FMI2_FUNCTION_PREFIX", 3: "FMI3_FUNCTION_PREFIX"}
+
+UNITY_SOURCE = """/* One translation unit: the generated model code, the model kind, the integrator, the core
+ * and the FMI adapter. Everything but the FMI functions has internal linkage (FMU_INTERNAL, model.h; the
+ * generated functions through CASADI_SYMBOL_EXPORT), so that the binary exports the FMI functions only,
+ * whichever compiler flags rebuild it, and the sources of several FMUs link into one program: compile each
+ * with its own {prefix}, such as -D{prefix}={identifier}_, and call {identifier}_fmi{version}DoStep, ...
+ * The generated code's helper functions (casadi_fmax, ...), which it defines with external linkage, take
+ * that prefix too. The system headers come first so that their declarations keep default visibility. */
 #include <math.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -196,6 +204,20 @@ UNITY_SOURCE = """/* One translation unit: the generated model code, the model k
 #include <string.h>
 #if !defined(_WIN32)
 #include <pthread.h>
+#endif
+/* unused: the core offers what both FMI versions' adapters need, and CasADi adds metadata functions to
+ * each generated one, so not every internal function is called */
+#if defined(__GNUC__)
+#define FMU_INTERNAL static __attribute__((unused))
+#else
+#define FMU_INTERNAL static
+#endif
+#define CASADI_SYMBOL_EXPORT FMU_INTERNAL
+#if defined({prefix})
+#define FMU_PASTE(a, b) a##b
+#define FMU_PASTE_EXPANDED(a, b) FMU_PASTE(a, b)
+#define CASADI_CODEGEN_PREFIX
+#define CODEGEN_PREFIX FMU_PASTE_EXPANDED({prefix}, casadi_)
 #endif
 #if defined(__GNUC__)
 #pragma GCC visibility push(hidden)
@@ -222,10 +244,12 @@ class ModelSources:
     kind_sources: tuple[str, ...]
 
 
-def generate_sources(kind: ModelSources, fmi_version: int, out_dir: Path) -> list[str]:
+def generate_sources(kind: ModelSources, identifier: str, fmi_version: int, out_dir: Path) -> list[str]:
     """Write the FMU's C sources into out_dir; return the file to compile (a unity build)."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    generator = ca.CodeGenerator("model_equations.c", {"with_header": True, "with_export": False})
+    # with_export: each generated function is declared with CASADI_SYMBOL_EXPORT, which the unity build
+    # defines as static
+    generator = ca.CodeGenerator("model_equations.c", {"with_header": True, "with_export": True})
     for f in kind.functions:
         generator.add(f)
     generator.generate(str(out_dir) + "/")
@@ -233,7 +257,15 @@ def generate_sources(kind: ModelSources, fmi_version: int, out_dir: Path) -> lis
     for name in (*CORE_SOURCES, *kind.kind_sources, ADAPTERS[fmi_version]):
         shutil.copyfile(C_DIR / name, out_dir / name)
     includes = "\n".join(f'#include "{name}"' for name in kind.kind_sources if name.endswith(".c"))
-    unity = UNITY_SOURCE.replace("{model_kind}", includes).replace("{adapter}", ADAPTERS[fmi_version])
+    unity = UNITY_SOURCE
+    for key, value in {
+        "prefix": FUNCTION_PREFIX[fmi_version],
+        "identifier": identifier,
+        "version": str(fmi_version),
+        "model_kind": includes,
+        "adapter": ADAPTERS[fmi_version],
+    }.items():
+        unity = unity.replace("{" + key + "}", value)
     (out_dir / "fmu_unity.c").write_text(unity)
     return ["fmu_unity.c"]
 
@@ -381,7 +413,7 @@ def write_fmu(
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix=f"{identifier}-") as tmp:
         root = Path(tmp)
-        sources = generate_sources(kind, fmi_version, root / "sources")
+        sources = generate_sources(kind, identifier, fmi_version, root / "sources")
         assert sources == [UNITY_FILE]
         binary = root / "binaries" / PLATFORMS[fmi_version] / f"{identifier}.so"
         compile_shared_library(

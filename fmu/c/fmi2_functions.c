@@ -6,6 +6,18 @@
 #include "fmi2Functions.h"
 #include "fmu_core.h"
 
+/* FMI2_FUNCTION_PREFIX, for sources compiled into one program with other FMUs' (fmu_unity.c): the standard's
+ * header names each function fmi2FullName(fmi2DoStep), ..., which prepends the prefix; fmpy's copy of the
+ * header defines fmi2FullName(name) as name whatever the prefix. The function names are macros that expand
+ * fmi2FullName where they are used, so defining it here as the standard does gives the prefixed names with
+ * either header. */
+#if defined(FMI2_FUNCTION_PREFIX)
+#undef fmi2FullName
+#define FMI2_PASTE(a, b) a##b
+#define FMI2_PASTE_EXPANDED(a, b) FMI2_PASTE(a, b)
+#define fmi2FullName(name) FMI2_PASTE_EXPANDED(FMI2_FUNCTION_PREFIX, name)
+#endif
+
 /* the modes in which each function may be called */
 #define MASK_ANY MODES_ALL
 #define MASK_fmi2SetDebugLogging MASK_ANY

@@ -52,8 +52,8 @@ struct CoreCallbacks {
 };
 
 /* Format a message and pass it to cb's logger (for refusals before an instance exists). */
-void core_log_to(const CoreCallbacks *cb, const char *name, CoreStatus status, const char *category,
-                 const char *fmt, ...);
+FMU_INTERNAL void core_log_to(const CoreCallbacks *cb, const char *name, CoreStatus status,
+                              const char *category, const char *fmt, ...);
 
 typedef struct {
     const char *name;        /* the instance name (copied) */
@@ -67,62 +67,64 @@ typedef struct {
 typedef struct Instance Instance;
 
 /* A new instance, or NULL after logging the reason to cb->log. */
-Instance *core_instantiate(const CoreSetup *setup, const CoreCallbacks *cb);
+FMU_INTERNAL Instance *core_instantiate(const CoreSetup *setup, const CoreCallbacks *cb);
 /* Frees inst and every FMU state it made; a pointer that is no live instance is ignored. */
-void core_free(Instance *inst, const char *fn);
+FMU_INTERNAL void core_free(Instance *inst, const char *fn);
 
 /* Nonzero (logged; the instance goes to MODE_ERROR) when fn may not be called on c: no live instance, a
  * mode outside mask, or a function of the other interface. c is never dereferenced unless it is live. */
-int core_refuse(Instance *c, const char *fn, int mask);
-CoreStatus core_fail(Instance *inst, const char *fmt, ...);
-void core_log(Instance *inst, CoreStatus status, const char *category, const char *fmt, ...);
+FMU_INTERNAL int core_refuse(Instance *c, const char *fn, int mask);
+FMU_INTERNAL CoreStatus core_fail(Instance *inst, const char *fmt, ...);
+FMU_INTERNAL void core_log(Instance *inst, CoreStatus status, const char *category, const char *fmt, ...);
 /* Nonzero (logged, MODE_ERROR) when p is NULL although n > 0 elements are expected. */
-int core_null_argument(Instance *inst, const char *fn, const char *arg, const void *p, size_t n);
+FMU_INTERNAL int core_null_argument(Instance *inst, const char *fn, const char *arg, const void *p, size_t n);
 
-int core_mode(const Instance *inst);
-void core_set_mode(Instance *inst, int mode);
-CoreInterface core_interface(const Instance *inst);
-double core_time(const Instance *inst);
+FMU_INTERNAL int core_mode(const Instance *inst);
+FMU_INTERNAL void core_set_mode(Instance *inst, int mode);
+FMU_INTERNAL CoreInterface core_interface(const Instance *inst);
+FMU_INTERNAL double core_time(const Instance *inst);
 
 /* lifecycle */
-CoreStatus core_set_debug_logging(Instance *inst, const char *fn, int on, size_t n, const char *const categories[]);
-CoreStatus core_setup_experiment(Instance *inst, const char *fn, int tolerance_defined, double tolerance,
-                                 double start_time, int stop_time_defined, double stop_time);
+FMU_INTERNAL CoreStatus core_set_debug_logging(Instance *inst, const char *fn, int on, size_t n, const char *const categories[]);
+FMU_INTERNAL CoreStatus core_setup_experiment(Instance *inst, const char *fn, int tolerance_defined,
+                                              double tolerance, double start_time, int stop_time_defined,
+                                              double stop_time);
 /* evaluates the calculated parameters and the derivatives at the initial point */
-CoreStatus core_exit_initialization(Instance *inst, const char *fn);
-void core_reset(Instance *inst);
+FMU_INTERNAL CoreStatus core_exit_initialization(Instance *inst, const char *fn);
+FMU_INTERNAL void core_reset(Instance *inst);
 
 /* values, by value reference; a refused call writes nothing */
-CoreStatus core_get_real(Instance *inst, const char *fn, const unsigned vr[], size_t n, double values[]);
-CoreStatus core_set_real(Instance *inst, const char *fn, const unsigned vr[], size_t n, const double values[]);
-CoreStatus core_get_integer(Instance *inst, const char *fn, const unsigned vr[], size_t n, int values[]);
-CoreStatus core_set_integer(Instance *inst, const char *fn, const unsigned vr[], size_t n, const int values[]);
+FMU_INTERNAL CoreStatus core_get_real(Instance *inst, const char *fn, const unsigned vr[], size_t n, double values[]);
+FMU_INTERNAL CoreStatus core_set_real(Instance *inst, const char *fn, const unsigned vr[], size_t n, const double values[]);
+FMU_INTERNAL CoreStatus core_get_integer(Instance *inst, const char *fn, const unsigned vr[], size_t n, int values[]);
+FMU_INTERNAL CoreStatus core_set_integer(Instance *inst, const char *fn, const unsigned vr[], size_t n, const int values[]);
 /* refuses any value reference: the model has no variable of the base type `type` */
-CoreStatus core_no_variables(Instance *inst, const char *fn, const char *type, const unsigned vr[], size_t n);
+FMU_INTERNAL CoreStatus core_no_variables(Instance *inst, const char *fn, const char *type, const unsigned vr[], size_t n);
 
 /* FMU states: opaque pointers owned by the instance that made them */
-CoreStatus core_get_state(Instance *inst, const char *fn, void **state);
-CoreStatus core_set_state(Instance *inst, const char *fn, const void *state);
-CoreStatus core_free_state(Instance *inst, const char *fn, void **state);
-CoreStatus core_serialized_size(Instance *inst, const char *fn, const void *state, size_t *size);
-CoreStatus core_serialize(Instance *inst, const char *fn, const void *state, unsigned char *bytes, size_t size);
-CoreStatus core_deserialize(Instance *inst, const char *fn, const unsigned char *bytes, size_t size, void **state);
+FMU_INTERNAL CoreStatus core_get_state(Instance *inst, const char *fn, void **state);
+FMU_INTERNAL CoreStatus core_set_state(Instance *inst, const char *fn, const void *state);
+FMU_INTERNAL CoreStatus core_free_state(Instance *inst, const char *fn, void **state);
+FMU_INTERNAL CoreStatus core_serialized_size(Instance *inst, const char *fn, const void *state, size_t *size);
+FMU_INTERNAL CoreStatus core_serialize(Instance *inst, const char *fn, const void *state, unsigned char *bytes, size_t size);
+FMU_INTERNAL CoreStatus core_deserialize(Instance *inst, const char *fn, const unsigned char *bytes, size_t size, void **state);
 
 /* partial derivatives of the derivatives and algebraic variables (unknowns) by the states and inputs
  * (knowns): directional J*seed (n_unknowns values) or adjoint J^T*seed (n_knowns values) */
-CoreStatus core_derivatives_product(Instance *inst, const char *fn, int adjoint, const unsigned unknowns[],
-                                    size_t n_unknowns, const unsigned knowns[], size_t n_knowns,
-                                    const double seed[], size_t n_seed, double sensitivity[], size_t n_sensitivity);
+FMU_INTERNAL CoreStatus core_derivatives_product(Instance *inst, const char *fn, int adjoint,
+                                                 const unsigned unknowns[], size_t n_unknowns,
+                                                 const unsigned knowns[], size_t n_knowns, const double seed[],
+                                                 size_t n_seed, double sensitivity[], size_t n_sensitivity);
 
 /* co-simulation: one communication step of h from t (which must be the instance's time) */
-CoreStatus core_do_step(Instance *inst, const char *fn, double t, double h);
+FMU_INTERNAL CoreStatus core_do_step(Instance *inst, const char *fn, double t, double h);
 
 /* model exchange */
-CoreStatus core_set_time(Instance *inst, const char *fn, double time);
-CoreStatus core_set_continuous_states(Instance *inst, const char *fn, const double x[], size_t nx);
-CoreStatus core_get_derivatives(Instance *inst, const char *fn, double dx[], size_t nx);
-CoreStatus core_get_continuous_states(Instance *inst, const char *fn, double x[], size_t nx);
-CoreStatus core_get_nominals(Instance *inst, const char *fn, double nominals[], size_t nx);
-CoreStatus core_get_event_indicators(Instance *inst, const char *fn, size_t ni);
+FMU_INTERNAL CoreStatus core_set_time(Instance *inst, const char *fn, double time);
+FMU_INTERNAL CoreStatus core_set_continuous_states(Instance *inst, const char *fn, const double x[], size_t nx);
+FMU_INTERNAL CoreStatus core_get_derivatives(Instance *inst, const char *fn, double dx[], size_t nx);
+FMU_INTERNAL CoreStatus core_get_continuous_states(Instance *inst, const char *fn, double x[], size_t nx);
+FMU_INTERNAL CoreStatus core_get_nominals(Instance *inst, const char *fn, double nominals[], size_t nx);
+FMU_INTERNAL CoreStatus core_get_event_indicators(Instance *inst, const char *fn, size_t ni);
 
 #endif

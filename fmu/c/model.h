@@ -15,6 +15,15 @@
 
 #include <stddef.h>
 
+/* The linkage of the functions that the core, the model kinds and the integrator offer each other. An FMU's
+ * sources are compiled as one translation unit, sources/fmu_unity.c, which defines this as `static`: the FMI
+ * functions are then its only symbols with external linkage, and the sources of several FMUs link into one
+ * program when each is compiled with its own FMI2_FUNCTION_PREFIX / FMI3_FUNCTION_PREFIX (docs/plant.md).
+ * Any other file that includes this header (a test driver reading model_info.h) sees plain declarations. */
+#ifndef FMU_INTERNAL
+#define FMU_INTERNAL
+#endif
+
 #define LEN(n) ((n) > 0 ? (n) : 1)
 
 /* Where a variable's value lives. */
@@ -45,8 +54,8 @@ typedef struct ModelWork ModelWork;
 typedef void *(*AllocateFn)(size_t count, size_t size);
 typedef void (*ReleaseFn)(void *block);
 
-ModelWork *model_work_new(AllocateFn allocate, ReleaseFn release);
-void model_work_free(ModelWork *work, ReleaseFn release);
+FMU_INTERNAL ModelWork *model_work_new(AllocateFn allocate, ReleaseFn release);
+FMU_INTERNAL void model_work_free(ModelWork *work, ReleaseFn release);
 
 /* The values the model functions read and write. */
 typedef struct {
@@ -59,17 +68,17 @@ typedef struct {
 } ModelValues;
 
 /* Each evaluation returns 0 on success, nonzero when the model cannot be evaluated. */
-int model_calculated_parameters(ModelWork *work, const double *p, double *pc);
-int model_derivatives(ModelWork *work, const ModelValues *v, double *xdot);
-int model_algebraics(ModelWork *work, const ModelValues *v, double *z);
+FMU_INTERNAL int model_calculated_parameters(ModelWork *work, const double *p, double *pc);
+FMU_INTERNAL int model_derivatives(ModelWork *work, const ModelValues *v, double *xdot);
+FMU_INTERNAL int model_algebraics(ModelWork *work, const ModelValues *v, double *z);
 /* d(xdot, z)/d(x, u), column-major, (NX + NZ) x (NX + NU) */
-int model_full_jacobian(ModelWork *work, const ModelValues *v, double *jac);
+FMU_INTERNAL int model_full_jacobian(ModelWork *work, const ModelValues *v, double *jac);
 
 /* Initialization: the discrete states that initialization determines, computed in place in v->xd from the
  * inputs and parameters, with the values in v->xd (the states' start values) as the starting point of any
  * iteration. Returns NULL, or a message (a static string) saying why they cannot be computed. A model whose
  * start values are its initial states leaves v->xd as it is. */
-const char *model_initialize(ModelWork *work, ModelValues *v);
+FMU_INTERNAL const char *model_initialize(ModelWork *work, ModelValues *v);
 
 /* Co-simulation: what model_do_step reads and writes besides the values. */
 typedef struct {
@@ -87,6 +96,6 @@ typedef struct {
  * time it reached. The core restores the states after a failure. A message is a static string or lives in
  * the work memory (valid until the next call). The result depends on the values, t_end, h and the step
  * suggestion only: a kind keeps nothing else between steps. */
-const char *model_do_step(ModelWork *work, ModelValues *v, double t_end, double h, ModelStep *step);
+FMU_INTERNAL const char *model_do_step(ModelWork *work, ModelValues *v, double t_end, double h, ModelStep *step);
 
 #endif

@@ -11,6 +11,11 @@
 
 #include <stddef.h>
 
+/* the linkage of the functions below: internal in the FMU's one translation unit (model.h says why) */
+#ifndef FMU_INTERNAL
+#define FMU_INTERNAL
+#endif
+
 /* Evaluate f(t, x) into xdot. Return 0 on success, nonzero when the model cannot be evaluated. */
 typedef int (*ros_rhs_fn)(void *ctx, double t, const double *x, double *xdot);
 /* Evaluate f(t, x) into xdot with dfdx (column-major, n x n) and dfdt (n) at the same point, in one
@@ -51,12 +56,12 @@ enum {
  * interval below the resolution of time leaves it alone: it is taken as one explicit Euler step). On
  * failure *t and x hold the last accepted point. *end_evaluated is set to 1 when the last call of rhs_end
  * was at the returned point (t_end, x), 0 otherwise. */
-int ros_integrate(size_t n, const RosProblem *prob, RosWorkspace *ws, double *t, double t_end, double *x,
-                  double *h, long *steps_taken, int *end_evaluated);
+FMU_INTERNAL int ros_integrate(size_t n, const RosProblem *prob, RosWorkspace *ws, double *t, double t_end,
+                               double *x, double *h, long *steps_taken, int *end_evaluated);
 
-const char *ros_message(int code);
+FMU_INTERNAL const char *ros_message(int code);
 
 /* 1 when all n values are finite. */
-int ros_all_finite(const double *v, size_t n);
+FMU_INTERNAL int ros_all_finite(const double *v, size_t n);
 
 #endif
