@@ -1,4 +1,5 @@
-"""Command-line entry point: ``python -m pipeline <command> [options]``.
+"""Command-line entry point: ``python -m pipeline <command> [options]``, or the command that installing the
+package puts on the PATH (pyproject.toml's ``[project.scripts]``, :func:`script`), with the same commands.
 
 Commands register themselves, so adding one never edits this file: every package inside ``pipeline`` (at
 any depth) that has a module ``cli`` defining ``register(subparsers)`` is found at start-up.
@@ -16,6 +17,7 @@ import importlib.util
 import logging
 import pkgutil
 import sys
+from pathlib import Path
 
 import pipeline
 from pipeline.run.interrupt import Interrupted, stop_on_signals
@@ -40,18 +42,28 @@ def command_modules() -> list:
     return found
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m pipeline", description=pipeline.__doc__)
+#: the name the usage shows when the commands run as a module
+MODULE_PROG = "python -m pipeline"
+
+
+def build_parser(prog: str = MODULE_PROG) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=prog, description=pipeline.__doc__)
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for module in command_modules():
         module.register(subparsers)
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+def main(argv: list[str] | None = None, prog: str = MODULE_PROG) -> int:
+    parser = build_parser(prog)
     args = parser.parse_args(argv)
     return run_command(args.func, args)
+
+
+def script() -> int:
+    """The installed command (pyproject.toml's ``[project.scripts]``): :func:`main` under the name it was run
+    by, which its usage shows."""
+    return main(prog=Path(sys.argv[0]).name)
 
 
 class _MessageFormatter(logging.Formatter):

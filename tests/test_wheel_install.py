@@ -1,7 +1,8 @@
-"""A non-editable install works: the wheel, installed into a fresh venv outside the checkout, builds the
-plant FMU from its packaged Modelica library, simulates the quick experiment, and runs one optimize epoch of
-the quick profile (packaged, as its experiment) on a local Dask cluster with the profile's compiled backend
-(closed_loop.c is package data), every writable cache outside the install.
+"""A non-editable install works: the wheel, installed into a fresh venv outside the checkout, puts its
+command (pyproject.toml's [project.scripts]) into the venv with the commands of `python -m pipeline`, builds
+the plant FMU from its packaged Modelica library, simulates the quick experiment, and runs one optimize epoch
+of the quick profile (packaged, as its experiment) on a local Dask cluster with the profile's compiled
+backend (closed_loop.c is package data), every writable cache outside the install.
 
 The wheel is built as `pip wheel` builds it (an isolated build environment, from the package index, as
 `make setup` installs). The fresh venv gets its third-party dependencies from this interpreter's
@@ -17,9 +18,12 @@ import shutil
 import subprocess
 import sys
 import sysconfig
+import tomllib
 from pathlib import Path
 
 import pytest
+
+from pipeline.cli import MODULE_PROG
 
 REPO = Path(__file__).resolve().parent.parent
 pytestmark = pytest.mark.slow
@@ -77,6 +81,13 @@ def test_the_wheel_works_outside_the_checkout(tmp_path):
     imported = "import analysis, fmu, pipeline; print(analysis.__file__, fmu.__file__, pipeline.__file__)"
     where = _run([str(python), "-c", imported], work, env)
     assert all(Path(p).is_relative_to(site) for p in where.split()), where  # not the checkout
+
+    # the installed command: the same help, so the same commands, as the module's, under its own name
+    (command,) = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["scripts"]
+    script_help = _run([str(venv / "bin" / command), "--help"], work, env)
+    module_help = _run([str(python), "-m", "pipeline", "--help"], work, env)
+    assert script_help.startswith(f"usage: {command} "), script_help
+    assert script_help == module_help.replace(MODULE_PROG, command), (script_help, module_help)
 
     _run([str(python), "-m", "fmu", "build", "--model", "BlockPerson", "--out", "build/fmu"], work, env)
     out = _run(
