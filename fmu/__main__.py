@@ -1,4 +1,4 @@
-"""Command line of the FMU builder: `python -m fmu build|check ...`."""
+"""Command line of the FMU builder: `python -m fmu build|check|accuracy|reference|crosscheck-opensim`."""
 
 from __future__ import annotations
 
@@ -7,7 +7,10 @@ import sys
 import time
 from pathlib import Path
 
-from fmu.paths import FORCE_FILE_HELP, check_new_file
+# OpenSim itself is imported only when a case runs
+from fmu.opensim_crosscheck import CASES as CROSSCHECK_CASES
+from fmu.opensim_crosscheck import RESULT_JSON, RESULT_MD, check_duration
+from fmu.paths import FORCE_FILE_HELP, build_dir, build_hint, check_new_file, default_fmu
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -25,13 +28,46 @@ def main(argv: list[str] | None = None) -> int:
     accuracy.add_argument("--out", type=Path, default=Path("build/fmu/accuracy.json"))
     accuracy.add_argument("--force", action="store_true", help=FORCE_FILE_HELP)
     sub.add_parser("reference", help="regenerate the reference CSV shipped with the library (CVODES)")
+    crosscheck = sub.add_parser(
+        "crosscheck-opensim", help="compare the plant FMU with the plant built in OpenSim (docs/plant.md)"
+    )
+    crosscheck.add_argument(
+        "--fmu", type=Path, default=default_fmu("BlockPerson"), help="the BlockPerson FMU"
+    )
+    crosscheck.add_argument(
+        "--out",
+        type=Path,
+        default=build_dir() / "crosscheck-opensim",
+        help="folder for crosscheck-opensim.json and crosscheck-opensim.md",
+    )
+    crosscheck.add_argument(
+        "--case",
+        action="append",
+        choices=list(CROSSCHECK_CASES),
+        help="a case to run (repeatable; default: all)",
+    )
+    crosscheck.add_argument(
+        "--duration", type=float, help="simulated seconds of every case (default: each case's own duration)"
+    )
+    crosscheck.add_argument("--force", action="store_true", help="replace the results in --out if they exist")
     args = parser.parse_args(argv)
     try:
         if args.command == "build":
             check_new_file(args.out / f"{args.model.rsplit('.', 1)[-1]}.fmu", args.force)
         elif args.command == "accuracy":
             check_new_file(args.out, args.force)
-    except OSError as exc:
+        elif args.command == "crosscheck-opensim":
+            if args.out.exists() and not args.out.is_dir():
+                raise NotADirectoryError(f"--out {args.out} is a file; expected a folder")
+            for name in (RESULT_JSON, RESULT_MD):
+                check_new_file(args.out / name, args.force)
+            if not args.fmu.is_file():
+                raise FileNotFoundError(
+                    f"--fmu {args.fmu} does not exist; build it with {build_hint('BlockPerson')}"
+                )
+            if args.duration is not None:
+                check_duration(args.duration)
+    except (OSError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 
@@ -49,6 +85,12 @@ def main(argv: list[str] | None = None) -> int:
         from fmu.accuracy import main as accuracy_main
 
         accuracy_main(args.fmu, args.out)
+        return 0
+    if args.command == "crosscheck-opensim":
+        from fmu.opensim_crosscheck import main as crosscheck_main
+
+        crosscheck_main(args.fmu, args.out, args.case or list(CROSSCHECK_CASES), args.duration)
+        print(f"wrote {args.out}")
         return 0
     if args.command == "reference":
         from fmu.reference import regenerate_block_person_reference
