@@ -15,7 +15,7 @@ from fmu.opensim_crosscheck import CASES, RESULT_JSON, RESULT_MD, compare_case
 #: and communication step (1 ms), 3.5e-5 of the body angle's peak in docs/plant.md's accuracy table, that
 #: is 2.8e-4° for a swing to the 8° stop. OpenSim and the FMU agreeing within it differ by less than the
 #: integrator error the study already accepts; the cross-check's own error budget (the FMU at tolerance
-#: 1e-12, OpenSim at accuracy 1e-9, the tensions splined from 0.1 ms samples) is one to two orders smaller.
+#: 1e-12, OpenSim at accuracy 1e-9, the tensions splined from the FMU's samples) is one to two orders smaller.
 ANGLE_BOUND_DEG = 1e-4
 #: the short cases: each reaches a stop (the passive fall at 1.2 s, the alternating voltages at 0.6 s)
 SHORT = {"passive_fall": 1.5, "voltages": 1.0}
@@ -55,7 +55,7 @@ def test_the_muscle_law_along_opensims_motion_reproduces_the_fmus_tension(short_
 )
 def test_the_comparison_sees_a_plant_that_differs_by_a_thousandth(plant_fmu, change):
     """The bound is tight enough to fail: a 0.1 % or 0.2 % change of one value in the OpenSim model alone
-    moves the body angle beyond it (by 3.3e-4° to 3e-2°)."""
+    moves the body angle beyond it (by 3.3e-4° to 1.9e-2°)."""
     result = compare_case(plant_fmu, CASES["passive_fall"], SHORT["passive_fall"], plant_changes=change)
     assert result["max_abs_body_angle_difference_deg"] > ANGLE_BOUND_DEG, (change, result)
 
