@@ -52,12 +52,19 @@ def cases(tmp_path, plant_fmu) -> dict:
             fmus / "BlockPerson.fmu",
         ),
         "fmu accuracy": (fmu_main, ["accuracy", str(plant_fmu), "--out"], file("accuracy.json")),
+        # writes two named files into its folder, each refused like any named file
+        "fmu crosscheck-opensim": (
+            fmu_main,
+            ["crosscheck-opensim", "--fmu", str(plant_fmu), "--out", str(tmp_path / "crosscheck")],
+            tmp_path / "crosscheck" / "crosscheck-opensim.json",
+        ),
     }
 
 
 NAMES = [
     "export-ssp", "build-controller", "animate", "network --export", "network --diagram",
     "network --simulate", "makefile", "bench", "report --results", "fmu build", "fmu accuracy",
+    "fmu crosscheck-opensim",
 ]  # fmt: skip
 
 
