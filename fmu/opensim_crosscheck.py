@@ -37,6 +37,7 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -80,8 +81,8 @@ class Case:
     description: str
     stop_time: float
     start_values: dict[str, float] = field(default_factory=dict)
-    voltage_cw: object = _rest
-    voltage_ccw: object = _rest
+    voltage_cw: Callable[[np.ndarray], np.ndarray] = _rest
+    voltage_ccw: Callable[[np.ndarray], np.ndarray] = _rest
     #: the FMU's communication step: its output grid, the knots of the tension splines and the hold of its
     #: voltages. Varying voltages need it short: the FMU holds an input over a step, so the tension bends
     #: at every communication point, which a spline through the samples misses by a bump that grows with
