@@ -46,6 +46,15 @@ Z_INCOHERENT = 4.0
 #: project choice, low enough that the controller cannot stand by co-contraction (docs/analysis.md)
 TONIC_LIMIT_PERCENT = 10.0
 TONIC_SCALE = 2.0
+#: the cost of a subject that rests on the ankle stop for a whole run: as much again as following nothing
+#: (every band incoherent). A subject that leans on the stop moves with the platform (gain 1, phase 0 at low
+#: frequencies), closer to people's low-frequency response than one that sways and falls: without this term
+#: the fit prefers a fallen subject (measured: the first structured fit ended on the stop, cost 20.6)
+ON_STOP_COST = 2.0 * Z_INCOHERENT**2
+#: an ankle within this of its stop's limit counts as resting on it: the stop's softplus already carries a
+#: leaning body there (one without angle feedback rests at 7.9 deg of the 8 deg limit), and a subject that
+#: sways as people do under a 1 deg p-p tilt comes nowhere near
+ON_STOP_MARGIN_DEG = 1.0
 #: the motor neurons' tonic drive, an unknown of the readings that is also an option of the fit
 TONIC_DRIVE = UNKNOWN_BY_NAME["sum_bias_nA"]
 #: the network unknowns of the readings that the fit always moves (continuous, target "design")
@@ -144,6 +153,11 @@ def tonic_penalty(tonic_percent: dict[str, float]) -> float:
     return float(sum(max(0.0, p - TONIC_LIMIT_PERCENT) ** 2 for p in tonic_percent.values()) / TONIC_SCALE**2)
 
 
+def on_stop_penalty(on_stop_fraction: dict[str, float]) -> float:
+    """ON_STOP_COST times the mean over the runs of the share of time the ankle rests on its stop."""
+    return ON_STOP_COST * float(np.mean(list(on_stop_fraction.values())))
+
+
 def run_subject(driven_fmu, experiment: Experiment, free: np.ndarray, cycles: int) -> dict:
     """One subject through the human conditions and a still platform: each condition's comparison with
     people, the quiet-stance tonic tension, the cost; None entries where a run failed."""
@@ -161,6 +175,7 @@ def run_subject(driven_fmu, experiment: Experiment, free: np.ndarray, cycles: in
             )
         trajectories = loop.run(np.tile(free, (n_runs, 1)), platform=platform)
         f_max = loop.plant_constants.max_tension_N  # F_max, the muscles' cap (not the cost's T_max)
+        on_stop_deg = math.degrees(loop.plant_constants.joint_limit_rad) - ON_STOP_MARGIN_DEG
     failed = [f.message for f in trajectories.failures if f is not None]
     if failed:
         return {"cost": math.inf, "failure": failed[0]}
@@ -178,8 +193,19 @@ def run_subject(driven_fmu, experiment: Experiment, free: np.ndarray, cycles: in
         m: 100.0 * float(np.mean(trajectories.data[f"tension_{m}_N"][quiet, settled])) / f_max
         for m in ("cw", "ccw")
     }
-    cost = float(np.mean([band_cost(c) for c in comparisons.values()])) + tonic_penalty(tonic)
-    return {"cost": cost, "comparisons": comparisons, "quiet_tonic_percent_fmax": tonic}
+    runs = [c.label for c in conditions] + ["quiet_stance"]
+    on_stop = {
+        run: float(np.mean(np.abs(trajectories.data["ankle_angle_deg"][i]) >= on_stop_deg))
+        for i, run in enumerate(runs)
+    }
+    cost = float(np.mean([band_cost(c) for c in comparisons.values()]))
+    cost += tonic_penalty(tonic) + on_stop_penalty(on_stop)
+    return {
+        "cost": cost,
+        "comparisons": comparisons,
+        "quiet_tonic_percent_fmax": tonic,
+        "on_stop_fraction": on_stop,
+    }
 
 
 def run_candidate(driven_fmu, experiment: Experiment, names: tuple, x, cycles: int) -> dict:

@@ -75,6 +75,9 @@ def context(fit_dir: Path, without: dict[str, Path], sinusoid_dir: Path, reading
             for label, c in fit["conditions"].items()
         ],
         "tonic": ", ".join(f"{m.upper()} {v:.1f} %" for m, v in tonic.items()),
+        "on_stop": ", ".join(
+            f"{run} {100 * share:.0f} %" for run, share in fit["subject"]["on_stop_fraction"].items()
+        ),
         "tonic_limit": TONIC_LIMIT_PERCENT,
         "unknowns": [
             [name, f"{value:.4g}", f"{reading_values[name]:.4g}" if name in reading_values else "–"]
@@ -104,6 +107,7 @@ def results(fit_dir: Path, without: dict[str, Path], sinusoid_dir: Path) -> dict
         "evaluations": fit["evaluations"],
         "conditions": fit["conditions"],
         "quiet_tonic_percent_fmax": fit["subject"].get("quiet_tonic_percent_fmax"),
+        "on_stop_fraction": fit["subject"]["on_stop_fraction"],
         "options": fit["options"],
         "design_values": fit["design_values"],
     }

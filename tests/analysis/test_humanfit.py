@@ -159,3 +159,27 @@ def test_the_ablation_table_counts_the_bands_each_option_buys_and_refuses_a_wron
     (folders["vestibular"] / "fit.json").write_text(json.dumps(full))
     with pytest.raises(ValueError, match="not a fit without vestibular"):
         ablation(full, folders)
+
+
+def test_time_on_the_ankle_stop_costs_its_share_of_following_nothing():
+    assert humanfit.on_stop_penalty({"a": 0.0, "b": 0.0}) == 0
+    assert humanfit.on_stop_penalty({"a": 1.0, "b": 0.5}) == pytest.approx(0.75 * 2 * 4**2)
+
+
+def test_a_subject_without_a_sense_of_angle_rests_on_the_stop_and_pays_for_it(driven_plant_fmu):
+    """A leaning subject moves with the platform (gain 1, phase 0 at low frequencies), which people's
+    responses resemble more than a swaying, falling one: the stop's share must show and cost. With almost
+    no angle gain nothing holds the body up."""
+    experiment = load_profile("quick").base_experiment
+    experiment = humanfit.subject_of(experiment, {"theta_gain_nA_per_deg": 0.01})
+    free = STUDY_PSO
+    spec = humanfit.build_balance_network(experiment.balance_design())
+    record = humanfit.run_subject(
+        driven_plant_fmu, experiment, np.array([free[n] for n in spec.free_parameter_names()]), 2
+    )
+    prts = [share for run, share in record["on_stop_fraction"].items() if run.startswith("prts80")]
+    assert min(prts) > 0.5
+    bands = np.mean([humanfit.band_cost(c) for c in record["comparisons"].values()])
+    tonic = humanfit.tonic_penalty(record["quiet_tonic_percent_fmax"])
+    on_stop = humanfit.on_stop_penalty(record["on_stop_fraction"])
+    assert record["cost"] == pytest.approx(bands + tonic + on_stop)
