@@ -35,7 +35,7 @@ from analysis.frf.curve import FRFCurve
 from analysis.frf.margins import loop_margins
 from analysis.human import SOURCE, compare_with_human, load_human_frfs, matching_condition
 from analysis.icfit import fit_independent_channel, normalized_parameters
-from analysis.linearize import NoOperatingPoint, linearize
+from analysis.linearize import NoOperatingPoint, NotLinearizable, linearize
 from analysis.peterka import closed_loop_frequency_response
 from analysis.peterka_literature import LITERATURE_SETS, scaled_peterka_model
 from analysis.peterka_parameters import BodyParameters, PeterkaModel
@@ -92,11 +92,20 @@ def _model_label(key: str, model: PeterkaModel) -> str:
 
 def upright_stability(loop: ClosedLoop, free) -> dict:
     """The loop linearized at upright: poles, margins, operating point (a stability finding). A design
-    with no upright equilibrium (a latched muscle) gets exists = False and the reason."""
+    with no upright equilibrium (a latched muscle) gets exists = False and the reason; one whose upright
+    point has no half-cycle linearization gets linearizable = False and the reason."""
     try:
         lin = linearize(loop, free)
     except NoOperatingPoint as exc:
         return {"exists": False, "reason": str(exc), "closed_loop_stable": None, "max_real_pole_per_s": None}
+    except NotLinearizable as exc:
+        return {
+            "exists": True,
+            "linearizable": False,
+            "reason": str(exc),
+            "closed_loop_stable": None,
+            "max_real_pole_per_s": None,
+        }
     poles = lin.poles()
     margins = loop_margins(lin.loop_transfer)
     return {

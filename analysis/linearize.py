@@ -99,6 +99,12 @@ KINK_NUDGE_MV = 1e-9
 KINK_TOLERANCE_MV = 1e-7
 
 
+class NotLinearizable(ValueError):
+    """The network's upright point has no half-cycle linearization (a finding about a design: a neuron of
+    both halves, such as the reweighting's conflict neuron, sits at a threshold, so which side it takes
+    depends on the signal, not on the half)."""
+
+
 def half_cycle_points(net, v_op: np.ndarray, free, nudge: float = KINK_NUDGE_MV) -> list[np.ndarray]:
     """The operating voltages with every neuron at a threshold moved to its side for each half-cycle.
 
@@ -117,7 +123,7 @@ def half_cycle_points(net, v_op: np.ndarray, free, nudge: float = KINK_NUDGE_MV)
     }
     shared = sorted(n for n in at_kink if halves[n] == "shared")
     if shared:
-        raise ValueError(
+        raise NotLinearizable(
             f"neurons shared by both halves sit at a synaptic threshold: {shared}; the "
             "half-cycle linearization needs every kink inside one half"
         )

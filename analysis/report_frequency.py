@@ -194,7 +194,9 @@ def _error_table(label: str, summary: dict) -> ReportTable:
 def _findings(label: str, summary: dict, protocol: dict) -> list[str]:
     out = []
     up, quiet = summary["upright"], summary["quiet_stance"]
-    if up.get("exists", True):
+    if up.get("linearizable", True) is False:
+        text = f"{label}: the loop has no linearization at upright ({up['reason']})"
+    elif up.get("exists", True):
         state = "unstable" if not up["closed_loop_stable"] else "stable"
         pole = up["max_real_pole_per_s"]
         text = f"{label}: linearized at upright the loop is {state} (largest real pole {pole:+.2f} /s)"

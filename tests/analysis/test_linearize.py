@@ -208,3 +208,19 @@ def test_loop_margins_of_the_sns_loop_are_computed_or_explained_without_warnings
     # the body's unstable pole: lowering the gain destabilizes (at 0 Hz), and so does raising it
     lower, *upper = margins["gain_margins"]
     assert margins["phase_crossover_hz"][0] == 0.0 and 0 < lower < 1 and upper and min(upper) > 1
+
+
+def test_an_upright_point_with_a_shared_neuron_at_a_threshold_is_reported_not_linearized(plant_fmu):
+    """The reweighting's conflict neuron belongs to both halves and is silent at upright, on its threshold:
+    which side it takes depends on the signal, so the half-cycle linearization refuses it by name, and the
+    frequency step records that instead of failing."""
+    from analysis.frequency_step import upright_stability
+    from analysis.linearize import NotLinearizable
+
+    vestibular = {**BIASED, "vestibular_gain": 0.5, "reweighting_ratio": 0.5}
+    with ClosedLoop(plant_fmu, experiment(vestibular)) as loop:
+        with pytest.raises(NotLinearizable, match="conflict"):
+            linearize(loop)
+        upright = upright_stability(loop, None)
+    assert upright["linearizable"] is False and "conflict" in upright["reason"]
+    assert upright["closed_loop_stable"] is None
