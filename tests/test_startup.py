@@ -1,7 +1,8 @@
 """Start-up stays light: the command line imports no heavy library that the command does not use.
 
-`import cma` alone takes seconds (scipy.stats, matplotlib), SALib loads pandas, distributed its scheduler:
-a command that needs none of them must not pay for them, and `make pipeline` starts 17 step commands.
+`import cma` alone takes seconds (scipy.stats, matplotlib), SALib loads pandas, distributed its scheduler,
+pydantic (the files' typed models, pipeline.study.schema) about 0.2 s: a command that needs none of them
+must not pay for them, and `make pipeline` starts 17 step commands.
 Each check runs in a fresh interpreter, since this process has imported everything already.
 """
 
@@ -13,7 +14,7 @@ import sys
 
 import pytest
 
-HEAVY = ("cma", "SALib", "distributed", "matplotlib")
+HEAVY = ("cma", "SALib", "distributed", "matplotlib", "pydantic")
 
 PROBE = """
 import json, runpy, sys

@@ -56,6 +56,28 @@ def _label(names, i):
     return f"[{i}] ({names[i]!r})"
 
 
+def check_band(band):
+    """``band`` as a float if it is a fraction in (0, 1): a band of 1 or more would let a bound cross zero
+    and flip the parameter's sign. A ValueError saying so otherwise (the one statement of the range, for
+    :func:`band_bounds` and for the settings files that give a band)."""
+    if isinstance(band, bool) or not isinstance(band, int | float) or not 0.0 < band < 1.0:
+        raise ValueError(f"band must be a fraction in (0, 1) so signs are kept, got {band!r}")
+    return float(band)
+
+
+def check_log_range(log_range):
+    """``(lower, upper)`` as floats if they are finite factors with 0 < lower < 1 < upper (the range must
+    contain the seed); otherwise a ValueError saying what was expected (for :func:`subproblem` and the
+    settings files, which name the value)."""
+    try:
+        lo, hi = (float(v) for v in log_range)
+    except (TypeError, ValueError) as exc:
+        raise ValueError("expected (lower factor, upper factor)") from exc
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo < 1.0 < hi):
+        raise ValueError("expected factors 0 < lower < 1 < upper")
+    return lo, hi
+
+
 def band_bounds(seed, band=DEFAULT_BAND, names=None):
     """Bounds of +/- ``band`` (a fraction) around each seed value, with signs kept.
 
@@ -76,8 +98,10 @@ def band_bounds(seed, band=DEFAULT_BAND, names=None):
     """
     seed = _vector("band_bounds", "seed", seed)
     names = _names("band_bounds", names, seed.size)
-    if isinstance(band, bool) or not isinstance(band, int | float) or not 0.0 < band < 1.0:
-        raise ValueError(f"band_bounds: band must be a fraction in (0, 1) so signs are kept, got {band!r}")
+    try:
+        band = check_band(band)
+    except ValueError as exc:
+        raise ValueError(f"band_bounds: {exc}") from None
     zero = np.flatnonzero(seed == 0.0)
     if zero.size:
         i = int(zero[0])
@@ -331,13 +355,9 @@ def subproblem(names, values, free, *, band=DEFAULT_BAND, bounds=None, context=N
 
 def _log_subproblem(names, values, free, index, fixed, log_range, context):
     try:
-        lo, hi = (float(v) for v in log_range)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(
-            f"subproblem: log_range = {log_range!r}; expected (lower factor, upper factor)"
-        ) from exc
-    if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo < 1.0 < hi):
-        raise ValueError(f"subproblem: log_range = {log_range!r}; expected factors 0 < lower < 1 < upper")
+        lo, hi = check_log_range(log_range)
+    except ValueError as exc:
+        raise ValueError(f"subproblem: log_range = {log_range!r}; {exc}") from exc.__cause__
     seed = values[index]
     bad = [free[i] for i in range(len(free)) if not seed[i] > 0]
     if bad:

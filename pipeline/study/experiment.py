@@ -1,8 +1,9 @@
 """Experiments as TOML files, validated on load.
 
-An experiment file has the sections below; every key is optional and defaults to the study's settings.
-Unknown sections or keys, wrong types and out-of-range values are refused before anything runs, with the
-file, the key and what was expected in the message.
+An experiment file has the sections below; every key is optional and defaults to the study's settings (the
+dataclasses' defaults here). Unknown sections or keys, wrong types and out-of-range values are refused
+before anything runs, with the file, the key and what was expected in the message: each key's type, bounds
+and unit are pipeline.study.schema's (ExperimentFile), what relates keys to each other is :func:`validate`'s.
 
     [experiment]   description, controller ("sns" | "passive"), duration_s, reading (pipeline.study.readings)
     [platform]     amplitude_deg, angular_frequency_rad_s, phase_rad
@@ -23,11 +24,10 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from pipeline.run.tomlfile import read_sections, read_toml, typed_value
-from pipeline.study.balance import WIRING_CHOICES, BalanceDesign
+from pipeline.run.tomlfile import read_model, read_toml
+from pipeline.study.balance import BalanceDesign
 from pipeline.study.readings import (
     DEFAULT_READING,
-    PLANT_UNKNOWNS,
     ReadingError,
     check_values,
     get_reading,
@@ -144,33 +144,14 @@ class Experiment:
         return dataclasses.asdict(self)
 
 
-_SECTIONS = {
-    "experiment": {"description": str, "controller": str, "duration_s": float, "reading": str},
-    "platform": {"amplitude_deg": float, "angular_frequency_rad_s": float, "phase_rad": float},
-    "initial": {"body_angle_deg": float},
-    "simulation": {
-        "communication_step_ms": float,
-        "sns_step_ms": float,
-        "fmu_tolerance": float,
-        "record_interval_ms": float,
-    },
-    "plant": {name: float for name in PLANT_UNKNOWNS},
-    "cost": {
-        "window_start_s": float,
-        "window_end_s": float,
-        "theta_max_deg": float,
-        "weight_angles": float,
-        "weight_tensions": float,
-        "weight_rough": float,
-        "weight_coactivation": float,
-        "roughness_offset": (str, float),
-    },
-}
-_DESIGN_FIELDS = {
+#: the BalanceDesign fields an experiment's [design] may override (the free parameters are the search's, the
+#: tension gain the controller's)
+DESIGN_FIELDS = frozenset(
     f.name
     for f in dataclasses.fields(BalanceDesign)
     if f.name not in ("free_parameters", "tension_gain_nA_per_N")
-}
+)
+CONTROLLERS = ("sns", "passive")
 
 
 def _check(source: str, ok: bool, key: str, value, expected: str) -> None:
@@ -180,35 +161,9 @@ def _check(source: str, ok: bool, key: str, value, expected: str) -> None:
 
 def experiment_from_dict(data: dict, name: str, source: str) -> Experiment:
     """Validate a parsed TOML document and build the Experiment."""
-    values = read_sections(source, data, _SECTIONS, ExperimentError, also=("design",))
-    design = data.get("design", {})
-    if not isinstance(design, dict):
-        raise ExperimentError(f"{source}: [design] must be a table")
-    bad = sorted(set(design) - _DESIGN_FIELDS)
-    if bad:
-        raise ExperimentError(
-            f"{source}: unknown key(s) {bad} in [design]; expected {sorted(_DESIGN_FIELDS)}"
-        )
-    design = {
-        k: typed_value(source, f"design.{k}", v, str if k in WIRING_CHOICES else float, ExperimentError)
-        for k, v in design.items()
-    }
+    from pipeline.study.schema import ExperimentFile, experiment_of  # pydantic: only when a file is read
 
-    e = values["experiment"]
-    experiment = Experiment(
-        name=name,
-        description=e.get("description", ""),
-        controller=e.get("controller", "sns"),
-        duration_s=e.get("duration_s", 60.0),
-        platform=Platform(**values["platform"]),
-        body_angle_deg=values["initial"].get("body_angle_deg", 0.0),
-        simulation=Simulation(**values["simulation"]),
-        cost=Cost(**values["cost"]),
-        design=design,
-        reading=e.get("reading", DEFAULT_READING),
-        plant=values["plant"],
-        source=source,
-    )
+    experiment = experiment_of(read_model(source, data, ExperimentFile, ExperimentError), data, name, source)
     validate(experiment)
     try:
         get_reading(experiment.reading)
@@ -226,54 +181,24 @@ def experiment_from_dict(data: dict, name: str, source: str) -> Experiment:
 
 
 def validate(x: Experiment) -> None:
-    """Range checks that need more than the type of a value."""
+    """Each key's type and bounds (pipeline.study.schema), then what relates the keys to each other."""
+    from pipeline.study.schema import ExperimentFile, experiment_document
+
+    read_model(x.source, experiment_document(x), ExperimentFile, ExperimentError)
     s, c, src = x.simulation, x.cost, x.source
     _check(
-        src, x.controller in ("sns", "passive"), "experiment.controller", x.controller, '"sns" or "passive"'
+        src,
+        x.controller in CONTROLLERS,
+        "experiment.controller",
+        x.controller,
+        " or ".join(f'"{name}"' for name in CONTROLLERS),
     )
     _check(
         src,
-        0 < x.duration_s <= MAX_DURATION_S,
-        "experiment.duration_s",
-        x.duration_s,
-        f"0 < value <= {MAX_DURATION_S:g} s",
-    )
-    # the plant's own joint limit bounds both further; the closed loop checks them against the FMU
-    # (pipeline.cosim.master.PlantConstants.check_experiment)
-    _check(
-        src,
-        abs(x.platform.amplitude_deg) < MAX_ANGLE_DEG,
-        "platform.amplitude_deg",
-        x.platform.amplitude_deg,
-        f"|value| < {MAX_ANGLE_DEG:g} deg",
-    )
-    _check(
-        src,
-        x.platform.angular_frequency_rad_s >= 0,
-        "platform.angular_frequency_rad_s",
-        x.platform.angular_frequency_rad_s,
-        ">= 0",
-    )
-    _check(
-        src,
-        abs(x.body_angle_deg) < MAX_ANGLE_DEG,
-        "initial.body_angle_deg",
-        x.body_angle_deg,
-        f"|value| < {MAX_ANGLE_DEG:g} deg",
-    )
-    _check(
-        src,
-        0 < s.communication_step_ms <= 100,
-        "simulation.communication_step_ms",
-        s.communication_step_ms,
-        "0 < value <= 100 ms",
-    )
-    _check(
-        src,
-        0 < s.sns_step_ms <= s.communication_step_ms,
+        s.sns_step_ms <= s.communication_step_ms,
         "simulation.sns_step_ms",
         s.sns_step_ms,
-        "0 < value <= communication_step_ms",
+        "value <= communication_step_ms",
     )
     _check(
         src,
@@ -282,7 +207,6 @@ def validate(x: Experiment) -> None:
         s.sns_step_ms,
         "a divisor of communication_step_ms",
     )
-    _check(src, 0 < s.fmu_tolerance < 1e-2, "simulation.fmu_tolerance", s.fmu_tolerance, "0 < value < 1e-2")
     _check(
         src,
         s.record_every >= 1
@@ -302,10 +226,10 @@ def validate(x: Experiment) -> None:
     )
     _check(
         src,
-        0 <= c.window_start_s < c.window_end_s,
+        c.window_start_s < c.window_end_s,
         "cost.window_start_s",
         c.window_start_s,
-        "0 <= value < window_end_s",
+        "value < window_end_s",
     )
     _check(
         src,
@@ -324,9 +248,6 @@ def validate(x: Experiment) -> None:
         f">= {MIN_COST_WINDOW_S:g} s and >= {MIN_COST_WINDOW_SAMPLES} recorded samples "
         f"(record_interval_ms = {s.record_interval_ms:g})",
     )
-    _check(src, c.theta_max_deg > 0, "cost.theta_max_deg", c.theta_max_deg, "> 0 deg")
-    for key in ("weight_angles", "weight_tensions", "weight_rough", "weight_coactivation"):
-        _check(src, getattr(c, key) >= 0, f"cost.{key}", getattr(c, key), ">= 0")
     weights = {
         key: getattr(c, key)
         for key in ("weight_angles", "weight_tensions", "weight_rough", "weight_coactivation")

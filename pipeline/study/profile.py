@@ -22,9 +22,12 @@ that runs part of the study takes one (``--profile``); the built-in ones live in
     [replication]  sizes of the replication's work (docs/replication.md): seeds (PSO seeds of our run),
                 morris_trajectories, sobol_samples (a power of two), sobol_factors, and the readings search's
                 search_samples, search_combinations, search_particles, search_epochs, landscape_combinations;
-                compare_readings (readings scored beside the profile's, default ["reconstruction_v1"])
+                compare_readings (readings scored beside the profile's)
     [human_fit]  the SNS fitted to the human sway data (python -m analysis fit-human): population,
                 generations (CMA-ES), cycles (of the 80-state PRTS per condition, the first discarded), seed
+
+Every key is optional; its type, default, bounds and unit are pipeline.study.schema's (ProfileFile), or, for
+a key passed on to the PSO's or CMA-ES's settings or to the protocol, those of its owner.
 
 Built-in profiles: paper (the study's settings) and quick (a few minutes on two cores).
 """
@@ -37,10 +40,9 @@ from pathlib import Path
 
 from pipeline.optim.cmaes import CMAESConfig, budget_epochs
 from pipeline.optim.pso import PSOConfig
-from pipeline.run.tomlfile import read_sections, read_toml
+from pipeline.run.tomlfile import read_model, read_toml
 from pipeline.study.experiment import Experiment, ExperimentError, load_experiment, validate, with_reading
 from pipeline.study.protocol import Protocol
-from pipeline.study.readings import READINGS
 
 PROFILE_DIR = Path(__file__).resolve().parent / "profiles"
 #: "fmu": the Python master stepping the FMU through fmpy; "compiled": the same FMU instances stepped by the
@@ -63,17 +65,19 @@ class ProfileError(ValueError):
 
 @dataclass(frozen=True)
 class CMAESSettings:
-    """A profile's [cmaes] section (pipeline.optim.cmaes.CMAESConfig without what comes from the PSO's)."""
+    """A profile's [cmaes] section (pipeline.optim.cmaes.CMAESConfig without what comes from the PSO's);
+    its defaults and their owners: pipeline.study.schema.CMAESSection."""
 
-    population: int | None = None
-    sigma: float = 0.25
-    evaluations: int | None = None
+    population: int | None
+    sigma: float
+    evaluations: int | None
 
 
 @dataclass(frozen=True)
 class Profile:
     """An optimization profile. `experiment` is what the search evaluates (with the search steps);
-    `base_experiment` is the same experiment at its own steps, on which results are re-simulated."""
+    `base_experiment` is the same experiment at its own steps, on which results are re-simulated. Built by
+    :func:`load_profile`; the keys' defaults and bounds are pipeline.study.schema's."""
 
     name: str
     experiment: Experiment
@@ -84,12 +88,12 @@ class Profile:
     band: float
     source: str
     protocol: Protocol
-    tonic_range: tuple[float, float] = DEFAULT_TONIC_RANGE
-    replication: dict = dataclasses.field(default_factory=lambda: dict(REPLICATION_DEFAULTS))
-    optimizer: str = "pso"
-    cmaes: CMAESSettings = dataclasses.field(default_factory=lambda: CMAESSettings())
-    comparison: dict = dataclasses.field(default_factory=lambda: dict(COMPARISON_DEFAULTS))
-    human_fit: dict = dataclasses.field(default_factory=lambda: dict(HUMAN_FIT_DEFAULTS))
+    tonic_range: tuple[float, float]
+    replication: dict
+    optimizer: str
+    cmaes: CMAESSettings
+    comparison: dict
+    human_fit: dict
 
     def stage_config(self, n_dims: int) -> PSOConfig | CMAESConfig:
         """The settings of the profile's optimizer for a stage of n_dims parameters: the PSO's, or CMA-ES
@@ -126,90 +130,6 @@ class Profile:
         }
 
 
-_KEYS = {
-    "optimize": {
-        "experiment": str,
-        "reading": str,
-        "cost": str,
-        "optimizer": str,
-        "backend": str,
-        "communication_step_ms": float,
-        "sns_step_ms": float,
-        "fmu_tolerance": float,
-    },
-    "pso": {
-        "variant": str,
-        "particles": int,
-        "epochs": int,
-        "w": float,
-        "c1": float,
-        "c2": float,
-        "band": float,
-        "tonic_range": list,
-        "seed": int,
-    },
-    "cmaes": {"population": int, "sigma": float, "evaluations": int},
-    "comparison": {"seeds": int, "budgets": list},
-    "human_fit": {"population": int, "generations": int, "cycles": int, "seed": int},
-    "analysis": {
-        "states": int,
-        "amplitudes_deg": list,
-        "cycles": int,
-        "human_amplitudes_deg": list,
-        "human_cycles": int,
-    },
-    "replication": {
-        "seeds": int,
-        "morris_trajectories": int,
-        "sobol_samples": int,
-        "sobol_factors": int,
-        "search_samples": int,
-        "search_combinations": int,
-        "search_particles": int,
-        "search_epochs": int,
-        "landscape_combinations": int,
-        "compare_readings": list,
-    },
-}
-#: the human-FRF fit's sizes when a profile does not give them (the paper profile's), and their ranges
-HUMAN_FIT_DEFAULTS = {"population": 12, "generations": 40, "cycles": 6, "seed": 1}
-_HUMAN_FIT_RULES = {
-    "population": (lambda v: 2 <= v <= 1000, "2 <= value <= 1000"),
-    "generations": (lambda v: 0 <= v <= 10000, "0 <= value <= 10000"),
-    "cycles": (lambda v: 2 <= v <= 50, "2 <= value <= 50 (the first is discarded)"),
-    "seed": (lambda v: v >= 0, "value >= 0"),
-}
-#: the optimizer comparison's sizes when a profile does not give them: the issue's >= 5 seeds, the profile's
-#: budget and a quarter of it
-COMPARISON_DEFAULTS = {"seeds": 5, "budgets": [1.0, 0.25]}
-#: the replication's sizes when a profile does not give them (the paper profile's)
-REPLICATION_DEFAULTS = {
-    "seeds": 5,
-    "morris_trajectories": 20,
-    "sobol_samples": 128,
-    "sobol_factors": 5,
-    "search_samples": 800,
-    "search_combinations": 8,
-    "search_particles": 12,
-    "search_epochs": 10,
-    "landscape_combinations": 2,
-    # the readings the replication scores beside the profile's own, each with its own PSO seeds: the
-    # literal reading of the paper beside the searched default (docs/replication.md)
-    "compare_readings": ("reconstruction_v1",),
-}
-_REPLICATION_RULES = {
-    "seeds": (lambda v: 1 <= v <= 50, "1 <= value <= 50"),
-    "morris_trajectories": (lambda v: 2 <= v <= 1000, "2 <= value <= 1000"),
-    "sobol_samples": (lambda v: 2 <= v <= 2**16 and v & (v - 1) == 0, "a power of two in [2, 65536]"),
-    "sobol_factors": (lambda v: 2 <= v <= 8, "2 <= value <= 8 (there are 8 continuous unknowns)"),
-    "search_samples": (lambda v: 1 <= v <= 100000, "1 <= value <= 100000"),
-    "search_combinations": (lambda v: 1 <= v <= 32, "1 <= value <= 32 (combinations of alternatives)"),
-    "search_particles": (lambda v: 2 <= v <= 200, "2 <= value <= 200"),
-    "search_epochs": (lambda v: 0 <= v <= 1000, "0 <= value <= 1000"),
-    "landscape_combinations": (lambda v: 0 <= v <= 32, "0 <= value <= 32"),
-}
-
-
 def load_profile(
     name_or_path: str | Path,
     seed: int | None = None,
@@ -218,41 +138,42 @@ def load_profile(
     optimizer: str | None = None,
 ) -> Profile:
     """A built-in profile by name or a profile file; `seed`, `cost`, `reading` (of the study's open
-    choices, pipeline.study.readings) and `optimizer` override the file's values."""
+    choices, pipeline.study.readings) and `optimizer` override the file's values (and are checked as
+    they are)."""
+    from pipeline.study.schema import ProfileFile  # pydantic: only when a profile is read
+
     path, data = read_toml(name_or_path, PROFILE_DIR, "profile", ProfileError)
-    sections = read_sections(str(path), data, _KEYS, ProfileError)
-    values = {f"{section}.{k}": v for section, table in sections.items() for k, v in table.items()}
-    cost = cost if cost is not None else values.get("optimize.cost", "study")
-    if cost not in COSTS:
-        raise ProfileError(f"{path}: optimize.cost = {cost!r}; expected one of {list(COSTS)}")
-    optimizer = optimizer if optimizer is not None else values.get("optimize.optimizer", "pso")
-    if optimizer not in OPTIMIZERS:
-        raise ProfileError(f"{path}: optimize.optimizer = {optimizer!r}; expected one of {list(OPTIMIZERS)}")
-    backend = values.get("optimize.backend", "compiled")
-    if backend not in BACKENDS:
-        raise ProfileError(f"{path}: optimize.backend = {backend!r}; expected one of {list(BACKENDS)}")
+    overrides = {
+        ("optimize", "cost"): cost,
+        ("optimize", "reading"): reading,
+        ("optimize", "optimizer"): optimizer,
+        ("pso", "seed"): seed,
+    }
+    for (section, key), value in overrides.items():
+        if value is not None and isinstance(data.setdefault(section, {}), dict):
+            data[section][key] = value
+    f = read_model(str(path), data, ProfileFile, ProfileError)
     try:
-        experiment = load_experiment(values.get("optimize.experiment", "fsa"))
+        experiment = load_experiment(f.optimize.experiment)
     except ExperimentError as exc:
         raise ProfileError(f"{path}: optimize.experiment: {exc}") from exc
-    reading = reading if reading is not None else values.get("optimize.reading")
-    if reading is not None:
+    if f.optimize.reading is not None:
         try:
-            experiment = with_reading(experiment, reading)
+            experiment = with_reading(experiment, f.optimize.reading)
         except ExperimentError as exc:
             raise ProfileError(f"{path}: optimize.reading: {exc}") from exc
     if experiment.controller != "sns":
         raise ProfileError(
             f"{path}: optimize.experiment must run the SNS controller, not {experiment.controller!r}"
         )
-    if cost == "coactivation":
+    if f.optimize.cost == "coactivation":
         weighted = dataclasses.replace(experiment.cost, weight_coactivation=COACTIVATION_WEIGHT)
         experiment = dataclasses.replace(experiment, cost=weighted)
     base_experiment = experiment
     steps = {
-        k: values[f"optimize.{k}"]
+        k: getattr(f.optimize, k)
         for k in ("communication_step_ms", "sns_step_ms", "fmu_tolerance")
-        if f"optimize.{k}" in values
+        if getattr(f.optimize, k) is not None
     }
     if steps:
         simulation = dataclasses.replace(experiment.simulation, **steps)
@@ -263,90 +184,43 @@ def load_profile(
             raise ProfileError(f"{path}: [optimize] steps: {exc}") from exc
     try:
         pso = PSOConfig(
-            variant=values.get("pso.variant", "study"),
-            n_particles=values.get("pso.particles", 20),
-            n_epochs=values.get("pso.epochs", 200),
-            w=values.get("pso.w", 0.8),
-            c1=values.get("pso.c1", 0.1),
-            c2=values.get("pso.c2", 0.1),
-            rng_seed=seed if seed is not None else values.get("pso.seed", 1),
+            variant=f.pso.variant,
+            n_particles=f.pso.particles,
+            n_epochs=f.pso.epochs,
+            w=f.pso.w,
+            c1=f.pso.c1,
+            c2=f.pso.c2,
+            rng_seed=f.pso.seed,
         )
     except ValueError as exc:
         raise ProfileError(f"{path}: [pso]: {exc}") from exc
-    band = values.get("pso.band", 0.2)
-    if not 0.0 < band < 1.0:
-        raise ProfileError(f"{path}: pso.band = {band!r}; expected a fraction in (0, 1)")
-    tonic_range = values.get("pso.tonic_range", DEFAULT_TONIC_RANGE)
-    valid = (
-        len(tonic_range) == 2
-        and all(isinstance(v, int | float) and not isinstance(v, bool) for v in tonic_range)
-        and 0 < tonic_range[0] < 1 < tonic_range[1] < 1e3
-    )
-    if not valid:
-        raise ProfileError(
-            f"{path}: pso.tonic_range = {tonic_range!r}; expected [lower, upper] factors of the seeds with "
-            "0 < lower < 1 < upper < 1000"
-        )
-    cmaes = CMAESSettings(
-        values.get("cmaes.population"), values.get("cmaes.sigma", 0.25), values.get("cmaes.evaluations")
-    )
+    cmaes = CMAESSettings(**f.cmaes.model_dump())
     try:
         CMAESConfig(population=cmaes.population, sigma=cmaes.sigma)
         if cmaes.evaluations is not None:
             budget_epochs(cmaes.evaluations, cmaes.population or 2)
     except ValueError as exc:
         raise ProfileError(f"{path}: [cmaes]: {exc}") from exc
-    comparison = {k: values.get(f"comparison.{k}", v) for k, v in COMPARISON_DEFAULTS.items()}
-    if not 1 <= comparison["seeds"] <= 50:
-        raise ProfileError(f"{path}: comparison.seeds = {comparison['seeds']!r}; expected 1 <= seeds <= 50")
-    budgets = comparison["budgets"]
-    if not budgets or not all(
-        isinstance(b, int | float) and not isinstance(b, bool) and 0 < b <= 1 for b in budgets
-    ):
-        raise ProfileError(
-            f"{path}: comparison.budgets = {budgets!r}; expected a list of fractions in (0, 1] of the epochs"
-        )
-    comparison["budgets"] = [float(b) for b in budgets]
-    replication = dict(REPLICATION_DEFAULTS)
-    compare = values.get("replication.compare_readings", replication["compare_readings"])
-    for name in compare:
-        if not isinstance(name, str) or name not in READINGS:
-            raise ProfileError(
-                f"{path}: replication.compare_readings names {name!r}; expected readings of "
-                f"pipeline/study/readings.toml ({', '.join(READINGS)})"
-            )
-    replication["compare_readings"] = tuple(compare)
-    for key, (ok, expected) in _REPLICATION_RULES.items():
-        value = values.get(f"replication.{key}", replication[key])
-        if not ok(value):
-            raise ProfileError(f"{path}: replication.{key} = {value!r} is out of range; expected {expected}")
-        replication[key] = value
-    human_fit = dict(HUMAN_FIT_DEFAULTS)
-    for key, (ok, expected) in _HUMAN_FIT_RULES.items():
-        value = values.get(f"human_fit.{key}", human_fit[key])
-        if not ok(value):
-            raise ProfileError(f"{path}: human_fit.{key} = {value!r} is out of range; expected {expected}")
-        human_fit[key] = value
     try:
-        protocol = Protocol.from_settings(
-            {k.split(".", 1)[1]: v for k, v in values.items() if k.startswith("analysis.")}
-        )
+        protocol = Protocol.from_settings(f.analysis.model_dump())
     except ValueError as exc:  # the message starts with the field's name
         raise ProfileError(f"{path}: analysis.{exc}") from exc
+    replication = f.replication.model_dump()
+    replication["compare_readings"] = tuple(replication["compare_readings"])
     return Profile(
         path.stem,
         experiment,
         base_experiment,
-        cost,
-        backend,
+        f.optimize.cost,
+        f.optimize.backend,
         pso,
-        band,
+        f.pso.band,
         str(path),
         protocol,
-        tuple(float(v) for v in tonic_range),
+        tuple(f.pso.tonic_range),
         replication,
-        optimizer,
+        f.optimize.optimizer,
         cmaes,
-        comparison,
-        human_fit,
+        f.comparison.model_dump(),
+        f.human_fit.model_dump(),
     )

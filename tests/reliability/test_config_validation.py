@@ -12,8 +12,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from pipeline.study.experiment import _SECTIONS, ExperimentError, load_experiment
-from pipeline.study.profile import _KEYS, ProfileError, load_profile
+from pipeline.study.experiment import ExperimentError, load_experiment
+from pipeline.study.profile import ProfileError, load_profile
+from pipeline.study.schema import ExperimentFile, ProfileFile
 
 SCALARS = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True),
@@ -55,7 +56,7 @@ def toml_key(key: str) -> str:
     return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else json.dumps(key)
 
 
-def documents(sections: dict[str, dict]):
+def documents(sections: dict[str, list[str]]):
     """TOML texts with known and unknown sections and keys, each value of any type."""
     names = st.sampled_from([*sections, "bogus"])
 
@@ -76,7 +77,13 @@ def render(doc) -> str:
     return "\n".join(lines) + "\n"
 
 
-EXPERIMENT_SECTIONS = {**_SECTIONS, "design": {"sum_bias_nA": float, "tau_slow_ms": float}}
+def keys_of(model) -> dict[str, list[str]]:
+    """The sections of a file's model and their keys."""
+    return {name: list(field.annotation.model_fields) for name, field in model.model_fields.items()}
+
+
+# two of the design's keys: values of any type for those, unknown keys for the rest
+EXPERIMENT_SECTIONS = {**keys_of(ExperimentFile), "design": ["sum_bias_nA", "tau_slow_ms"]}
 FUZZ = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 
@@ -96,7 +103,7 @@ def test_any_experiment_file_is_accepted_or_refused_naming_the_file(tmp_path, do
 
 
 @FUZZ
-@given(doc=documents({**_KEYS, "optimize": {**_KEYS["optimize"], "experiment": str}}))
+@given(doc=documents(keys_of(ProfileFile)))
 def test_any_profile_file_is_accepted_or_refused_naming_the_file(tmp_path, doc):
     path = tmp_path / "fuzz.toml"
     path.write_text(render(doc))
@@ -140,3 +147,91 @@ def test_more_bad_configurations_are_refused_naming_the_key(tmp_path, kind, text
     with pytest.raises(error) as refused:
         load(path)
     assert str(path) in str(refused.value) and key in str(refused.value)
+
+
+@pytest.mark.parametrize(
+    ("kind", "text", "message"),
+    [
+        # the bounds of a list's elements, and an interval with its unit
+        (
+            "profile",
+            "[comparison]\nbudgets = [1.0, 1.5]\n",
+            "comparison.budgets[1] = 1.5 is out of range; expected 0 < value <= 1",
+        ),
+        (
+            "profile",
+            "[comparison]\nbudgets = []\n",
+            "comparison.budgets = [] has 0 entries; expected at least 1",
+        ),
+        (
+            "profile",
+            "[replication]\nsobol_samples = 100\n",
+            "replication.sobol_samples = 100; expected a power",
+        ),
+        ("profile", "[pso]\ntonic_range = [0.5, 2000.0]\n", "expected an upper factor < 1000"),
+        ("profile", "[pso]\ntonic_range = [2.0, 3.0]\n", "expected factors 0 < lower < 1 < upper"),
+        ("profile", "[human_fit]\nseed = -1\n", "human_fit.seed = -1 is out of range; expected value >= 0"),
+        ("profile", "[cmaes]\npopulation = 2.5\n", "cmaes.population must be a int, got 2.5"),
+        (
+            "experiment",
+            "[simulation]\ncommunication_step_ms = 200.0\n",
+            "simulation.communication_step_ms = 200.0 is out of range; expected 0 < value <= 100 ms",
+        ),
+        (
+            "experiment",
+            "[cost]\nroughness_offset = true\n",
+            "cost.roughness_offset must be a str or float, got True",
+        ),
+        ("experiment", '[plant]\nmoment_arm_m = "long"\n', "plant.moment_arm_m must be a float, got 'long'"),
+    ],
+)
+def test_the_typed_models_messages_name_the_key_and_the_bound(tmp_path, kind, text, message):
+    path = tmp_path / f"{kind}.toml"
+    path.write_text(text)
+    load, error = (load_profile, ProfileError) if kind == "profile" else (load_experiment, ExperimentError)
+    with pytest.raises(error) as refused:
+        load(path)
+    assert str(refused.value).startswith(f"{path}: ") and message in str(refused.value)
+
+
+def test_keys_a_file_leaves_out_take_their_owners_defaults(tmp_path):
+    """The models hold no copies of the optimizers', the protocol's or the experiment's defaults: what a
+    file does not set is what the owner would have chosen."""
+    from pipeline.optim.cmaes import CMAESConfig
+    from pipeline.optim.problem import DEFAULT_BAND
+    from pipeline.optim.pso import PSOConfig
+    from pipeline.study.experiment import Cost, Platform, Simulation
+    from pipeline.study.protocol import Protocol
+
+    path = tmp_path / "bare.toml"
+    path.write_text('[optimize]\nexperiment = "fsa_quick"\n')
+    profile = load_profile(path)
+    assert profile.pso == PSOConfig(rng_seed=profile.pso.rng_seed)
+    assert profile.cmaes.sigma == CMAESConfig().sigma and profile.cmaes.population == CMAESConfig().population
+    assert profile.band == DEFAULT_BAND and profile.protocol == Protocol()
+    path.write_text('[experiment]\ndescription = "bare"\n')
+    experiment = load_experiment(path)
+    assert (experiment.platform, experiment.simulation, experiment.cost) == (Platform(), Simulation(), Cost())
+
+
+def test_overrides_are_checked_as_the_files_values_are():
+    with pytest.raises(ProfileError, match=r"quick.toml: optimize.cost = 'cheap'; expected one of"):
+        load_profile("quick", cost="cheap")
+    with pytest.raises(ProfileError, match=r"quick.toml: pso.seed must be a int, got 1.5"):
+        load_profile("quick", seed=1.5)
+    assert load_profile("quick", seed=7).pso.rng_seed == 7
+
+
+def test_an_experiment_changed_in_code_is_checked_against_the_same_bounds():
+    import dataclasses
+
+    from pipeline.study.experiment import validate
+
+    fsa = load_experiment("fsa")
+    with pytest.raises(
+        ExperimentError, match=r"fsa.toml: experiment.duration_s = -2.0 is out of range; expected 0 <"
+    ):
+        validate(dataclasses.replace(fsa, duration_s=-2.0))
+    steps = dataclasses.replace(fsa.simulation, fmu_tolerance=0.5)
+    with pytest.raises(ExperimentError, match=r"simulation.fmu_tolerance = 0.5 is out of range"):
+        validate(dataclasses.replace(fsa, simulation=steps))
