@@ -51,11 +51,10 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from pipeline.comparison.run import compare
+    from pipeline.study.schema import check_profile_keys
 
-    if args.seeds is not None and args.seeds < 1:
-        raise ValueError(f"--seeds must be >= 1, got {args.seeds}")
-    if args.budgets is not None and not all(0 < b <= 1 for b in args.budgets):
-        raise ValueError(f"--budgets must be fractions in (0, 1], got {args.budgets}")
+    # --seeds and --budgets stand for the profile's keys, and are held to their bounds
+    check_profile_keys("the command line", "comparison", seeds=args.seeds, budgets=args.budgets)
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
     check_output_path(args.out)

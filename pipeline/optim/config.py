@@ -12,6 +12,10 @@ import json
 import math
 import numbers
 
+DEFAULT_PENALTY = 1e6
+"""The cost of a candidate whose evaluation failed or is not finite, unless a run's settings say otherwise:
+above any cost a working candidate of the study's problems has, so that a failure never looks attractive."""
+
 
 def require_int(owner, name, value, minimum):
     """``value`` as an int >= ``minimum``; ``owner.name`` in the message otherwise."""

@@ -146,11 +146,12 @@ def run_more_seeds(
     from pipeline.optimize.resources import prepare_run
     from pipeline.optimize.run import run_optimization
     from pipeline.study.profile import load_profile
+    from pipeline.study.schema import check_profile_keys
 
     base = load_profile(profile_name, reading=reading)
+    # --seeds stands for the profile's key, and is held to its bounds
+    check_profile_keys("the command line", "replication", seeds=seeds)
     total = base.replication["seeds"] if seeds is None else seeds
-    if total < 1:
-        raise ValueError(f"--seeds must be at least 1, got {total}")
     taken = {json.loads((Path(f) / "result.json").read_text())["seed"] for f in given}
     candidates = range(base.pso.rng_seed, base.pso.rng_seed + total + len(taken))
     wanted = [s for s in candidates if s not in taken][: max(total - len(taken), 0)]

@@ -28,6 +28,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, create_model
 from pipeline.optim.cmaes import CMAESConfig
 from pipeline.optim.problem import DEFAULT_BAND, check_band, check_log_range
 from pipeline.optim.pso import PSOConfig
+from pipeline.run.tomlfile import read_model
 from pipeline.study.balance import WIRING_CHOICES
 from pipeline.study.experiment import (
     DESIGN_FIELDS,
@@ -147,7 +148,7 @@ class CMAESSection(Section):
 
 
 class ComparisonSection(Section):
-    # the issue's >= 5 seeds; the profile's budget and a quarter of it
+    # five seeds for a spread of each optimizer's results; the profile's budget and a quarter of it
     seeds: int = setting(5, "seeds per optimizer and budget", ge=1, le=50)
     budgets: Annotated[list[Annotated[float, Field(gt=0, le=1)]], Field(min_length=1)] = setting(
         [1.0, 0.25], "budgets compared", "fractions of the [pso] epochs"
@@ -165,7 +166,7 @@ class AnalysisSection(Section):
 
 
 class ReplicationSection(Section):
-    """The replication's sizes (docs/replication.md); the defaults are the paper profile's."""
+    """The replication's sizes (docs/replication.md)."""
 
     seeds: int = setting(5, "PSO seeds of our run", ge=1, le=50)
     morris_trajectories: int = setting(20, "Morris screening's trajectories", ge=2, le=1000)
@@ -204,6 +205,13 @@ class ProfileFile(Section):
     analysis: AnalysisSection = AnalysisSection()
     replication: ReplicationSection = ReplicationSection()
     human_fit: HumanFitSection = HumanFitSection()
+
+
+def check_profile_keys(source: str, section: str, error: type[ValueError] = ValueError, **values) -> None:
+    """Values given elsewhere than in a file (a command's options) for keys of a profile's ``section``,
+    checked against the same types and bounds; ``error`` naming ``source`` and the key. None: not given."""
+    given = {key: value for key, value in values.items() if value is not None}
+    read_model(source, {section: given}, ProfileFile, error)
 
 
 # ------------------------------------------------------------------------------------------- experiments

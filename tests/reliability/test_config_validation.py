@@ -235,3 +235,14 @@ def test_an_experiment_changed_in_code_is_checked_against_the_same_bounds():
     steps = dataclasses.replace(fsa.simulation, fmu_tolerance=0.5)
     with pytest.raises(ExperimentError, match=r"simulation.fmu_tolerance = 0.5 is out of range"):
         validate(dataclasses.replace(fsa, simulation=steps))
+
+
+def test_command_line_values_for_profile_keys_are_held_to_the_keys_bounds():
+    from pipeline.study.schema import check_profile_keys
+
+    check_profile_keys("the command line", "comparison", seeds=3, budgets=[0.5, 1.0])
+    check_profile_keys("the command line", "comparison", seeds=None, budgets=None)
+    with pytest.raises(ValueError, match=r"^the command line: comparison.budgets\[0\] = 1.5 is out of range"):
+        check_profile_keys("the command line", "comparison", budgets=[1.5])
+    with pytest.raises(ValueError, match=r"^the command line: replication.seeds = 0 is out of range"):
+        check_profile_keys("the command line", "replication", seeds=0)

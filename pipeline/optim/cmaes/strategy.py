@@ -31,7 +31,15 @@ from pipeline.optim.checkpoint import (
     encode_envelope,
     resume_or_start,
 )
-from pipeline.optim.config import SettingsDict, fingerprint, integer, optional, real, require_real
+from pipeline.optim.config import (
+    DEFAULT_PENALTY,
+    SettingsDict,
+    fingerprint,
+    integer,
+    optional,
+    real,
+    require_real,
+)
 from pipeline.optim.config import run_identity as _run_identity
 from pipeline.optim.evaluate import PenalizedCosts
 from pipeline.optim.history import EpochRecord, RunResult, verify_stored
@@ -94,7 +102,7 @@ class CMAESConfig(SettingsDict):
     n_epochs: int = 200
     sigma: float = 0.25
     rng_seed: int = 0
-    penalty: float = 1e6
+    penalty: float = DEFAULT_PENALTY
 
     def __post_init__(self):
         self.normalise(

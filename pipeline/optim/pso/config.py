@@ -2,7 +2,7 @@
 
 from dataclasses import dataclass
 
-from pipeline.optim.config import SettingsDict, integer, real
+from pipeline.optim.config import DEFAULT_PENALTY, SettingsDict, integer, real
 from pipeline.optim.config import run_identity as _run_identity
 
 VARIANTS = ("study", "standard")
@@ -49,7 +49,7 @@ class PSOConfig(SettingsDict):
     c1: float = 0.1
     c2: float = 0.1
     rng_seed: int = 0
-    penalty: float = 1e6
+    penalty: float = DEFAULT_PENALTY
 
     def __post_init__(self):
         if self.variant not in VARIANTS:
