@@ -430,15 +430,15 @@ def run(args) -> int:
     from pipeline.run.provenance import record
     from pipeline.study.balance import STUDY_PSO
     from pipeline.study.profile import load_profile
+    from pipeline.study.schema import check_profile_keys
 
     check_output_path(args.out)
     fmu = args.fmu or DEFAULT_DRIVEN_FMU
     require_current_fmu(fmu)
     profile = load_profile(args.profile)
+    # the options stand for the profile's [human_fit] keys, and are held to their bounds
+    check_profile_keys("the command line", "human_fit", **{k: getattr(args, k) for k in profile.human_fit})
     sizes = {k: v if getattr(args, k) is None else getattr(args, k) for k, v in profile.human_fit.items()}
-    for name, low in (("population", 2), ("cycles", 2), ("generations", 0), ("seed", 0)):
-        if sizes[name] < low:
-            raise ValueError(f"--{name} must be at least {low}, got {sizes[name]}")
     experiment = profile.base_experiment
     options = tuple(o for o in HUMAN_FIT_OPTIONS if o not in args.without)
     start = seed_values(experiment, dict(STUDY_PSO) if args.start == "study-pso" else None)
