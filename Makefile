@@ -10,11 +10,8 @@ FMU_MODELS := BlockPerson BlockPersonDrivenPlatform
 FMUS := $(FMU_MODELS:%=$(BUILD)/fmu/%.fmu)
 # the same plants as FMI 3.0 FMUs (the pipeline uses the FMI 2.0 ones)
 FMUS3 := $(FMU_MODELS:%=$(BUILD)/fmu/fmi3/%.fmu)
-MODELICA_SOURCES := $(shell find modelica -name '*.mo' -o -name 'package.order')
-FMU_BUILDER_SOURCES := $(shell find fmu -name '*.py' -o -name '*.c' -o -name '*.h')
 # the SNS controller FMU of the fsa experiment (default reading), in both FMI versions
 CONTROLLERS := $(BUILD)/fmu/SNSController.fmu $(BUILD)/fmu/fmi3/SNSController.fmu
-CONTROLLER_SOURCES := $(shell find pipeline/sns pipeline/study pipeline/cosim -name '*.py' -o -name '*.toml')
 
 .DEFAULT_GOAL := help
 .PHONY: help setup fmu check-fmu reference test test-fast lint clean pipeline bench analysis pso report replicate compare screen search ssp
@@ -30,16 +27,37 @@ $(STAMP): pyproject.toml setup.py
 
 setup: $(STAMP) ## create the Python environment (.venv) from pyproject.toml
 
-$(BUILD)/fmu/%.fmu: $(MODELICA_SOURCES) $(FMU_BUILDER_SOURCES) $(STAMP)
+# What each FMU is built from comes from the project's one sources authority (fmu/sources.py), which the
+# FMUs' own staleness digest uses too: `python -m fmu sources` lists the Modelica library and the builder's
+# import closure (FMU_BUILDER_SOURCES), `python -m pipeline makefile --controller` the controller command's
+# (CONTROLLER_SOURCES). Each list is a makefile that remakes itself when a file or folder it lists changes
+# (a new import can only come from an edit to a listed file). Only the goals that build read them.
+FMU_SOURCES_MK := $(BUILD)/fmu/sources.mk
+CONTROLLER_MK := $(BUILD)/fmu/controller.mk
+NO_SOURCES_GOALS := help setup clean lint test test-fast reference
+ifneq ($(filter-out $(NO_SOURCES_GOALS),$(or $(MAKECMDGOALS),$(.DEFAULT_GOAL))),)
+$(FMU_SOURCES_MK): $(STAMP)
+	$(PY) -m fmu sources --makefile $@
+include $(FMU_SOURCES_MK)
+endif
+ifneq ($(filter fmu check-fmu ssp $(CONTROLLERS) $(BUILD)/ssp/%,$(MAKECMDGOALS)),)
+$(CONTROLLER_MK): $(STAMP)
+	$(PY) -m pipeline makefile --controller --force --out $@
+include $(CONTROLLER_MK)
+endif
+
+$(BUILD)/fmu/%.fmu: $(FMU_BUILDER_SOURCES) $(STAMP)
 	$(PY) -m fmu build --model $* --force --out $(BUILD)/fmu
 
-$(BUILD)/fmu/fmi3/%.fmu: $(MODELICA_SOURCES) $(FMU_BUILDER_SOURCES) $(STAMP)
+$(BUILD)/fmu/fmi3/%.fmu: $(FMU_BUILDER_SOURCES) $(STAMP)
 	$(PY) -m fmu build --fmi 3 --model $* --force --out $(BUILD)/fmu/fmi3
 
-$(BUILD)/fmu/SNSController.fmu: $(BUILD)/fmu/BlockPerson.fmu $(FMU_BUILDER_SOURCES) $(CONTROLLER_SOURCES)
+# the controller's sources include the builder's modules it runs; the Modelica library reaches it through
+# the plant FMU
+$(BUILD)/fmu/SNSController.fmu: $(BUILD)/fmu/BlockPerson.fmu $(CONTROLLER_SOURCES)
 	$(PY) -m pipeline build-controller --force --plant $(BUILD)/fmu/BlockPerson.fmu --out $(BUILD)/fmu
 
-$(BUILD)/fmu/fmi3/SNSController.fmu: $(BUILD)/fmu/BlockPerson.fmu $(FMU_BUILDER_SOURCES) $(CONTROLLER_SOURCES)
+$(BUILD)/fmu/fmi3/SNSController.fmu: $(BUILD)/fmu/BlockPerson.fmu $(CONTROLLER_SOURCES)
 	$(PY) -m pipeline build-controller --fmi 3 --force --plant $(BUILD)/fmu/BlockPerson.fmu --out $(BUILD)/fmu/fmi3
 
 fmu: $(FMUS) $(FMUS3) $(CONTROLLERS) ## build the plant and SNS controller FMUs (FMI 2.0 in build/fmu/, FMI 3.0 in build/fmu/fmi3/)
@@ -59,11 +77,12 @@ PROFILE_FILE := $(firstword $(wildcard pipeline/study/profiles/$(PROFILE).toml) 
 PLANT := $(BUILD)/fmu/BlockPerson.fmu
 DRIVEN := $(BUILD)/fmu/BlockPersonDrivenPlatform.fmu
 # the steps' rules come from the manifest (pipeline/manifest): each target depends on its input files and
-# on the sources whose code computes it; `python -m pipeline step` runs one and records its inputs' digest
+# on the sources whose code computes it; `python -m pipeline step` runs one and records its inputs' digest.
+# The rules remake themselves when a source of a step (or of the command writing them) changes.
 STEPS_MK := $(BUILD)/pipeline/steps.mk
 # read (and so written) only for the goals that run steps
 ifneq ($(filter pipeline report analysis pso replicate compare screen $(BUILD)/pipeline/%,$(MAKECMDGOALS)),)
-$(STEPS_MK): $(shell find fmu pipeline analysis -name '*.py' -not -path '*/__pycache__/*') $(STAMP)
+$(STEPS_MK): $(STAMP)
 	$(PY) -m pipeline makefile --force --out $@
 include $(STEPS_MK)
 endif

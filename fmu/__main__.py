@@ -1,4 +1,4 @@
-"""Command line of the FMU builder: `python -m fmu build|check ...`."""
+"""Command line of the FMU builder: `python -m fmu build|check|accuracy|reference|sources ...`."""
 
 from __future__ import annotations
 
@@ -25,6 +25,10 @@ def main(argv: list[str] | None = None) -> int:
     accuracy.add_argument("--out", type=Path, default=Path("build/fmu/accuracy.json"))
     accuracy.add_argument("--force", action="store_true", help=FORCE_FILE_HELP)
     sub.add_parser("reference", help="regenerate the reference CSV shipped with the library (CVODES)")
+    sources = sub.add_parser("sources", help="list the files an FMU is built from (the staleness digest's)")
+    sources.add_argument(
+        "--makefile", type=Path, help="write them as make's FMU_BUILDER_SOURCES to this file instead"
+    )
     args = parser.parse_args(argv)
     try:
         if args.command == "build":
@@ -50,6 +54,8 @@ def main(argv: list[str] | None = None) -> int:
 
         accuracy_main(args.fmu, args.out)
         return 0
+    if args.command == "sources":
+        return _sources(args.makefile)
     if args.command == "reference":
         from fmu.reference import regenerate_block_person_reference
 
@@ -59,6 +65,22 @@ def main(argv: list[str] | None = None) -> int:
     from fmu.check import check_fmus
 
     return 0 if check_fmus(args.fmus) else 1
+
+
+def _sources(makefile: Path | None) -> int:
+    from fmu.freshness import source_files
+    from fmu.sources import makefile as make_fragment
+
+    files = [path for _, path in source_files()]
+    if makefile is None:
+        print("\n".join(map(str, files)))
+        return 0
+    # written whole and then renamed: make never includes a fragment cut short
+    makefile.parent.mkdir(parents=True, exist_ok=True)
+    partial = makefile.with_name(makefile.name + ".partial")
+    partial.write_text(make_fragment("FMU_BUILDER_SOURCES", str(makefile), files))
+    partial.replace(makefile)
+    return 0
 
 
 if __name__ == "__main__":

@@ -1,34 +1,23 @@
 """Know whether a built FMU still matches its sources, without re-running the builder.
 
 Each FMU carries resources/build-info.json with a digest of every input of the build: the Modelica
-library (every .mo and package.order file) and the builder's files that shape an FMU (BUILDER_FILES: the
-modules `fmu.build` runs, and the C sources), each by its path inside the library or the builder and its
-contents (`source_files`). An FMU whose digest differs from the current sources is stale and is refused
-(`require_current_fmu`) or rebuilt (`python -m fmu build`) rather than used. Make's FMU rule depends on
-every file of the fmu package, a superset, so make may rebuild an FMU that this digest would call current.
+library (every .mo and package.order file) and the builder's sources, which fmu.sources computes from the
+import closure of the module the build runs (fmu.build) and the C sources beside it, each by its path
+inside the library or the packages' folder and its contents (`source_files`). An FMU whose digest differs
+from the current sources is stale and is refused (`require_current_fmu`) or rebuilt (`python -m fmu build`)
+rather than used. Make's FMU rules take their prerequisites from the same list (`python -m fmu sources
+--makefile`), so make and this digest agree on which edits make an FMU stale.
 """
 
 from __future__ import annotations
 
-import hashlib
 import json
 import zipfile
 from pathlib import Path
 
 from fmu.paths import MODELICA_DIR, build_hint, default_fmu
+from fmu.sources import builder_sources, named_digest
 
-BUILDER_DIR = Path(__file__).resolve().parent
-# the builder's files whose content shapes an FMU: the modules fmu.build imports, but for this one and
-# fmu.paths, which say where files are (checks and command-line code do not shape it either)
-BUILDER_FILES = (
-    "modelica.py",
-    "causalize.py",
-    "layout.py",
-    "build.py",
-    "compile.py",
-    "description.py",
-    "units.py",
-)
 BUILD_INFO = "resources/build-info.json"
 #: where `make fmu` puts the study's plant: the commands' default (fmu.paths.build_dir)
 DEFAULT_PLANT_FMU = default_fmu("BlockPerson")
@@ -47,25 +36,15 @@ def plant_fmu_help() -> str:
 
 
 def source_files(modelica_dir: Path = MODELICA_DIR) -> list[tuple[str, Path]]:
-    """Every input of an FMU build as (name, path): the name is the path inside the Modelica library
-    (``BalancePlant/...``) or inside the builder (``fmu/...``), so the digest does not depend on where
-    the project lies."""
-    library = sorted(p for p in modelica_dir.rglob("*") if p.is_file() and p.suffix in (".mo", ".order", ""))
-    builder = [BUILDER_DIR / name for name in BUILDER_FILES]
-    builder += sorted(p for p in (BUILDER_DIR / "c").iterdir() if p.suffix in (".c", ".h"))
-    return [(p.relative_to(modelica_dir).as_posix(), p) for p in library] + [
-        (f"fmu/{p.relative_to(BUILDER_DIR).as_posix()}", p) for p in builder
-    ]
+    """Every input of an FMU build as (name, path) (fmu.sources.builder_sources): the name is the path
+    inside the Modelica library (``BalancePlant/...``) or inside the packages' folder (``fmu/...``), so the
+    digest does not depend on where the project lies."""
+    return builder_sources(modelica_dir)
 
 
 def source_digest(modelica_dir: Path = MODELICA_DIR) -> str:
     """sha256 over the Modelica library and the builder's sources (names and contents, source_files)."""
-    digest = hashlib.sha256()
-    for name, path in source_files(modelica_dir):
-        data = path.read_bytes()
-        digest.update(f"{name}\0{len(data)}\0".encode())
-        digest.update(data)
-    return digest.hexdigest()
+    return named_digest(source_files(modelica_dir))
 
 
 def read_build_info(fmu: Path) -> dict | None:

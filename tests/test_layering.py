@@ -15,7 +15,9 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.manifest import PACKAGES, PROJECT_ROOT, project_imports
+from pipeline.sources import GRAPH, PACKAGES, PROJECT_ROOT
+
+project_imports = GRAPH.imports
 
 #: the top layer: what reads every step's results or times every layer
 TOP = ("analysis.__main__", "analysis.bench", "analysis.report", "analysis.report_frequency",

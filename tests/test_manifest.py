@@ -14,6 +14,7 @@ import pytest
 
 from pipeline import manifest
 from pipeline.manifest import STEPS, Layout, inputs_digest, record_path, status, write_record
+from pipeline.optimize.run import stage_sources
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -50,6 +51,30 @@ def test_sources_follow_the_imports_of_each_step():
     assert "pipeline/sns/diagram.py" in network and "pipeline/study/cost.py" not in network
 
 
+def test_the_controller_and_the_optimization_have_their_own_sources():
+    controller = {str(p.relative_to(REPO)) for p in manifest.controller_sources()}
+    assert {
+        "pipeline/sns/model.py",
+        "pipeline/cosim/controller_fmu.py",
+        "fmu/build.py",
+        "fmu/c/sns_model.c",
+    } <= (controller)
+    assert "pipeline/study/experiments/fsa.toml" in controller  # the experiment it is built for
+    assert not any(
+        p.startswith(("analysis/", "pipeline/optim/", "pipeline/study/profiles/")) for p in controller
+    )
+    stage = {str(p.relative_to(REPO)) for p in stage_sources()}
+    # a stage's identity covers the code that computes it, whichever command runs it ...
+    assert {
+        "pipeline/optim/pso/swarm.py",
+        "pipeline/study/cost.py",
+        "pipeline/cosim/c/closed_loop.c",
+    } <= stage
+    # ... and not the commands, the manifest or the analysis
+    assert not {"pipeline/optimize/cli.py", "pipeline/manifest/__init__.py", "pipeline/cli.py"} & stage
+    assert not any(p.startswith(("analysis/", "pipeline/study/profiles/")) for p in stage)
+
+
 def _fake_complete_run(build: Path, profile: str) -> None:
     """Every FMU, step result and record of a run, newer than every source (as after a complete make)."""
     layout = Layout(build, profile)
@@ -83,6 +108,14 @@ def _make(build: Path, *extra: str, profile: str = "quick") -> list[str]:
         ("analysis/peterka.py", {"analysis_pre", "analysis_post", "report"}, {"fsa", "opt", "network"}),
         ("analysis/templates/report.html", {"report"}, {"analysis_pre", "fsa", "network"}),
         ("pipeline/study/profiles/quick.toml", {"fsa", "opt", "analysis_pre"}, {"network", "check"}),
+        # files no simulation is computed from (the report reads the steps' states through the manifest)
+        (
+            "analysis/report.py",
+            {"report"},
+            {"fsa", "passive", "pso", "opt", "network", "check", "analysis_pre"},
+        ),
+        ("pipeline/manifest/__init__.py", {"report"}, {"fsa", "opt", "network", "check"}),
+        ("pipeline/optim/cmaes/strategy.py", {"opt", "optimizers"}, {"network", "check"}),
     ],
 )
 def test_make_reruns_what_an_edited_file_feeds(tmp_path, edited, reruns, keeps):

@@ -6,8 +6,12 @@ writes one folder of a run directory (``build/pipeline/<profile>/``). Its inputs
 - **files**: the plant FMUs, the profile's TOML file and the results of the steps it follows, and
 - **sources**: every project module its command imports, followed transitively through the imports of
   the fmu, pipeline and analysis packages (including imports inside functions), and the data files that
-  ship beside those modules (experiment TOMLs, readings.toml, closed_loop.c, the Modelica library, the
-  human data). The built-in profiles are not among them: the profile a run uses is an input file.
+  ship beside those modules (experiment TOMLs, readings.toml, closed_loop.c, the human data), as the
+  project's one sources authority computes them (pipeline.sources on fmu.sources). The built-in profiles
+  are not among them: the profile a run uses is an input file.
+
+The manifest also gives make the sources of the controller FMU (`controller_sources`); the plant FMUs'
+come from fmu.sources itself, through ``python -m fmu sources``.
 
 Three readers use this one description:
 
@@ -21,7 +25,6 @@ Three readers use this one description:
 
 from __future__ import annotations
 
-import ast
 import hashlib
 import json
 import sys
@@ -29,24 +32,14 @@ from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 
-from fmu.paths import PACKAGES_ROOT
+from fmu.sources import SourcesError
+from fmu.sources import makefile as make_fragment
 from pipeline.run.files import read_json
 from pipeline.run.provenance import file_sha256
+from pipeline.sources import GRAPH, PROJECT_ROOT, command_sources
 from pipeline.study.balance import HUMAN_FIT_OPTIONS
 from pipeline.study.profile import PROFILE_DIR
 
-#: the installed (or checked-out) project: the parent of the fmu, pipeline and analysis packages
-PROJECT_ROOT = PACKAGES_ROOT
-PACKAGES = ("fmu", "pipeline", "analysis")
-#: the kinds of file beside a module that its code reads
-DATA_SUFFIXES = (".toml", ".c", ".h", ".mo", ".order", ".csv", ".json", ".md", ".html", ".css", ".js")
-#: data folders read by one module only (a source where that module is), or by none (None): the profiles
-#: are not sources (a run names its profile, an input file of the steps that read it)
-READ_BY = {
-    PROFILE_DIR: None,
-    PACKAGES_ROOT / "analysis" / "templates": PACKAGES_ROOT / "analysis" / "report.py",
-    PACKAGES_ROOT / "analysis" / "c": PACKAGES_ROOT / "analysis" / "bench_floor.py",
-}
 #: the plant FMUs: build/fmu/<model>.fmu
 PLANT_MODEL = "BlockPerson"
 DRIVEN_MODEL = "BlockPersonDrivenPlatform"
@@ -304,93 +297,33 @@ class Layout:
         return commands
 
 
-# ---- sources: the import closure of a step's entry modules -------------------------------------------
+# ---- sources: the import closure of a step's entry modules (pipeline.sources) ----------------------
 
-
-def _module_file(name: str) -> Path | None:
-    parts = name.split(".")
-    if parts[0] not in PACKAGES:
-        return None
-    base = PROJECT_ROOT.joinpath(*parts)
-    for candidate in (base / "__init__.py", base.with_suffix(".py")):
-        if candidate.is_file():
-            return candidate
-    return None
-
-
-def _module_name(path: Path) -> str:
-    parts = path.relative_to(PROJECT_ROOT).with_suffix("").parts
-    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
-
-
-@cache
-def project_imports(path: Path) -> frozenset[str]:
-    """The project modules a source file imports anywhere in it (also inside functions)."""
-    name = _module_name(path)
-    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
-    found = set()
-    for node in ast.walk(ast.parse(path.read_text(), str(path))):
-        if isinstance(node, ast.Import):
-            found.update(alias.name for alias in node.names)
-        elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = package.split(".")[: len(package.split(".")) - node.level + 1]
-                origin = ".".join(base + ([node.module] if node.module else []))
-            else:
-                origin = node.module or ""
-            found.add(origin)
-            found.update(f"{origin}.{alias.name}" for alias in node.names)  # submodules among the names
-    return frozenset(m for m in found if _module_file(m) is not None)
-
-
-def _with_parents(name: str) -> list[str]:
-    parts = name.split(".")
-    return [".".join(parts[: i + 1]) for i in range(len(parts))]
+#: the controller FMU's and the SSP package's command module (build-controller, export-ssp, both in
+#: pipeline.export.ssp.cli): make's CONTROLLER_SOURCES are its sources
+EXPORT_ENTRY = ("pipeline.cli", "pipeline.export.ssp.cli")
 
 
 def module_closure(entry: tuple[str, ...]) -> list[Path]:
     """The source files of the entry modules and of every project module they import, transitively
     (a module's packages' __init__ files included: importing a module runs them)."""
-    todo = [p for name in entry for p in _with_parents(name)]
-    seen: dict[str, Path] = {}
-    while todo:
-        name = todo.pop()
-        if name in seen:
-            continue
-        path = _module_file(name)
-        if path is None:
-            raise ManifestError(f"the manifest names {name!r}, which is not a module of {PACKAGES}")
-        seen[name] = path
-        for imported in project_imports(path):
-            todo.extend(_with_parents(imported))
-    return sorted(seen.values())
-
-
-def _data_files(folder: Path, modules: set[Path]) -> list[Path]:
-    """Data files in a package folder and in its non-package subfolders (experiments/, c/, data/, ...),
-    but for those of READ_BY whose reader is not among the modules."""
-    found = []
-    for path in sorted(folder.iterdir()):
-        if path.is_dir():
-            if (
-                path.name != "__pycache__"
-                and not (path / "__init__.py").is_file()
-                and (path not in READ_BY or READ_BY[path] in modules)
-            ):
-                found += [p for p in sorted(path.rglob("*")) if p.is_file() and "__pycache__" not in p.parts]
-        elif path.suffix in DATA_SUFFIXES:
-            found.append(path)
-    return [p for p in found if p.suffix in DATA_SUFFIXES]
+    try:
+        return GRAPH.closure(entry)
+    except SourcesError as exc:
+        raise ManifestError(f"the manifest names a module that does not exist: {exc}") from None
 
 
 @cache
 def sources(name: str) -> tuple[Path, ...]:
     """The source and data files whose contents can change the step's results."""
     s = step(name)
-    modules = set(module_closure(s.entry))
-    data = {d for folder in {m.parent for m in modules} for d in _data_files(folder, modules)}
-    dispatcher = PROJECT_ROOT / s.module / "__main__.py"
-    return tuple(sorted({*modules, *data, dispatcher}))
+    module_closure(s.entry)  # a misnamed entry is the manifest's error
+    return command_sources(s.module, s.entry)
+
+
+def controller_sources() -> tuple[Path, ...]:
+    """The sources of the controller FMU (and the SSP package) beyond the plant FMU it is built from."""
+    return command_sources("pipeline", EXPORT_ENTRY)
 
 
 # ---- digests and records ------------------------------------------------------------------------------
@@ -461,9 +394,14 @@ def status(run: Path, name: str, files: dict[str, Path] | None = None) -> tuple[
 # ---- make ---------------------------------------------------------------------------------------------
 
 
-def makefile() -> str:
+#: the command that writes the make rules: the rules change with its code too
+GENERATOR_ENTRY = ("pipeline.cli", "pipeline.manifest.cli")
+
+
+def makefile(out: Path) -> str:
     """Make rules for every step, in terms of the Makefile's BUILD, RUN, PROFILE, PROFILE_FILE, PLANT,
-    DRIVEN and PY; STEP_<name> names each step's target."""
+    DRIVEN and PY; STEP_<name> names each step's target. The rules remake `out` (their own file) when a
+    source of any step, or of the command that writes them, changes."""
     fmu_vars = {"plant": "$(PLANT)", "driven": "$(DRIVEN)"}
 
     def target(name: str) -> str:
@@ -492,4 +430,11 @@ def makefile() -> str:
             f"\t$(PY) -m pipeline step {s.name} --profile $(PROFILE) --build $(BUILD)",
             "",
         ]
-    return "\n".join(lines)
+    everything = {p for s in STEPS for p in sources(s.name)}
+    everything |= set(command_sources("pipeline", GENERATOR_ENTRY))
+    return "\n".join(lines) + "\n" + make_fragment("STEPS_MK_SOURCES", str(out), everything, PROJECT_ROOT)
+
+
+def controller_makefile(out: Path) -> str:
+    """make's CONTROLLER_SOURCES (controller_sources), remaking `out` when one of them changes."""
+    return make_fragment("CONTROLLER_SOURCES", str(out), controller_sources(), PROJECT_ROOT)

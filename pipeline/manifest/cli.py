@@ -3,6 +3,7 @@
     python -m pipeline step fsa --profile quick [--build build]   # run one step, record its inputs' digest
     python -m pipeline status --profile quick [--build build]     # which results are current, which stale
     python -m pipeline makefile --out build/pipeline/steps.mk      # the make rules of every step
+    python -m pipeline makefile --controller --out build/fmu/controller.mk  # the controller FMU's sources
 
 See :mod:`pipeline.manifest`. ``make pipeline`` uses all three.
 """
@@ -22,6 +23,7 @@ from pipeline.manifest import (
     STEPS,
     Layout,
     ManifestError,
+    controller_makefile,
     folder,
     makefile,
     status,
@@ -47,6 +49,11 @@ def register(subparsers) -> None:
     s.set_defaults(func=_status)
     m = subparsers.add_parser("makefile", help="write the make rules of the pipeline's steps")
     m.add_argument("--out", type=Path, required=True, help="the makefile to write")
+    m.add_argument(
+        "--controller",
+        action="store_true",
+        help="write the sources of the controller FMU and the SSP package (make's CONTROLLER_SOURCES)",
+    )
     m.add_argument("--force", action="store_true", help=FORCE_FILE_HELP)
     m.set_defaults(func=_makefile)
 
@@ -99,6 +106,6 @@ def _status(args) -> int:
 
 def _makefile(args) -> int:
     check_new_file(args.out, args.force)
-    atomic_write_text(args.out, makefile())
+    atomic_write_text(args.out, controller_makefile(args.out) if args.controller else makefile(args.out))
     print(f"wrote {args.out}", file=sys.stderr)
     return 0

@@ -7,9 +7,11 @@ again when resuming.
 
 Run identity: every stage's checkpoint and result carry its identity (:func:`stage_identity`): the
 search problem (seed, bounds, fixed values), the PSO settings and a context of everything else that
-determines the stage: the experiment, the cost, the backend, the design, the FMU's GUID and SHA-256, and a
-digest of the project's sources. Resuming refuses a checkpoint or a finished stage whose identity differs,
-naming what differs, so a result is never continued or relabelled under other settings.
+determines the stage: the experiment, the cost, the backend, the design, the FMU's GUID and SHA-256, and
+the digest of the stage's own sources (:func:`stage_sources`: the code this module runs, whichever command
+runs it, so that the comparison can reuse the optimization's and the replication's runs). Resuming refuses
+a checkpoint or a finished stage whose identity differs, naming what differs, so a result is never
+continued or relabelled under other settings.
 """
 
 from __future__ import annotations
@@ -36,7 +38,8 @@ from pipeline.optim.pso import convergence_epoch
 from pipeline.optimize.swarm_evaluator import SwarmEvaluator
 from pipeline.run.files import atomic_write_text
 from pipeline.run.interrupt import Interrupted
-from pipeline.run.provenance import file_sha256, record, source_digest
+from pipeline.run.provenance import file_sha256, record
+from pipeline.sources import GRAPH, sources_digest
 from pipeline.study.balance import GAIN_NEURONS, STUDY_HILTS, STUDY_PSO, STUDY_SYNAPSE_NUMBERS, SYNAPSE_GROUPS
 from pipeline.study.profile import OPTIMIZERS, Profile
 
@@ -63,6 +66,16 @@ STAGES = {
     "tonic": tuple(f"{n}.I_tonic" for n in GAIN_NEURONS),
     "synapses": tuple(f"{g}.{f}" for g in SYNAPSE_GROUPS for f in ("E_s", "g_max")),
 }
+
+
+def stage_sources() -> tuple[Path, ...]:
+    """The files whose contents can change a stage's result: this module's import closure and the data
+    beside it (pipeline.sources), not the code of the commands that call it nor of unrelated steps."""
+    return GRAPH.sources((__name__,))
+
+
+def stage_sources_digest() -> str:
+    return sources_digest(stage_sources())
 
 
 def _stage_files(out: Path, stage: str) -> dict[str, Path]:
@@ -109,7 +122,7 @@ def run_optimization(
     context = {
         "fmu_guid": guid,
         "fmu_sha256": file_sha256(fmu_path),
-        "sources": source_digest(),
+        "sources": stage_sources_digest(),
         "experiment": profile.experiment.to_dict(),
         "cost": profile.cost,
         "backend": profile.backend,

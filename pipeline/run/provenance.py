@@ -12,9 +12,6 @@ from pathlib import Path
 
 PACKAGES = ("numpy", "scipy", "casadi", "fmpy", "pymoca", "control", "matplotlib")
 REPO = Path(__file__).resolve().parents[2]
-#: the packages whose code computes simulations and optimizations, and the kinds of file in them that do
-SOURCE_PACKAGES = ("pipeline", "fmu")
-SOURCE_SUFFIXES = (".py", ".c", ".h", ".toml")
 
 
 def file_sha256(path: Path) -> str:
@@ -22,18 +19,6 @@ def file_sha256(path: Path) -> str:
     with Path(path).open("rb") as handle:
         for block in iter(lambda: handle.read(1 << 20), b""):
             digest.update(block)
-    return digest.hexdigest()
-
-
-def source_digest() -> str:
-    """sha256 over the project's code (paths and contents of SOURCE_PACKAGES' sources): it changes with
-    any edit that could change a result, committed or not."""
-    digest = hashlib.sha256()
-    for package in SOURCE_PACKAGES:
-        for path in sorted((REPO / package).rglob("*")):
-            if path.suffix in SOURCE_SUFFIXES and path.is_file() and "__pycache__" not in path.parts:
-                digest.update(str(path.relative_to(REPO)).encode() + b"\0")
-                digest.update(hashlib.sha256(path.read_bytes()).digest())
     return digest.hexdigest()
 
 

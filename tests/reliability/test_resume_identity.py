@@ -72,7 +72,7 @@ def test_a_run_of_other_sources_is_refused(finished, monkeypatch, capsys):
     out, args = finished
     for stage in ("tonic", "synapses"):  # from the checkpoints alone, too
         (out / f"stage_{stage}.json").unlink()
-    monkeypatch.setattr("pipeline.optimize.run.source_digest", lambda: "0" * 64)
+    monkeypatch.setattr("pipeline.optimize.run.stage_sources_digest", lambda: "0" * 64)
     assert resume(args, out) == 2
     err = capsys.readouterr().err
     assert "checkpoint_tonic.json' belongs to a different run" in err and "context.sources" in err
