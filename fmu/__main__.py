@@ -1,4 +1,4 @@
-"""Command line of the FMU builder: `python -m fmu build|check|accuracy|reference|crosscheck-opensim`."""
+"""Command line of the FMU builder: `python -m fmu build|check|accuracy|reference|crosscheck-opensim|sources`."""
 
 from __future__ import annotations
 
@@ -50,6 +50,10 @@ def main(argv: list[str] | None = None) -> int:
         "--duration", type=float, help="simulated seconds of every case (default: each case's own duration)"
     )
     crosscheck.add_argument("--force", action="store_true", help="replace the results in --out if they exist")
+    sources = sub.add_parser("sources", help="list the files an FMU is built from (the staleness digest's)")
+    sources.add_argument(
+        "--makefile", type=Path, help="write them as make's FMU_BUILDER_SOURCES to this file instead"
+    )
     args = parser.parse_args(argv)
     try:
         if args.command == "build":
@@ -92,6 +96,8 @@ def main(argv: list[str] | None = None) -> int:
         crosscheck_main(args.fmu, args.out, args.case or list(CROSSCHECK_CASES), args.duration)
         print(f"wrote {args.out}")
         return 0
+    if args.command == "sources":
+        return _sources(args.makefile)
     if args.command == "reference":
         from fmu.reference import regenerate_block_person_reference
 
@@ -101,6 +107,22 @@ def main(argv: list[str] | None = None) -> int:
     from fmu.check import check_fmus
 
     return 0 if check_fmus(args.fmus) else 1
+
+
+def _sources(makefile: Path | None) -> int:
+    from fmu.freshness import source_files
+    from fmu.sources import makefile as make_fragment
+
+    files = [path for _, path in source_files()]
+    if makefile is None:
+        print("\n".join(map(str, files)))
+        return 0
+    # written whole and then renamed: make never includes a fragment cut short
+    makefile.parent.mkdir(parents=True, exist_ok=True)
+    partial = makefile.with_name(makefile.name + ".partial")
+    partial.write_text(make_fragment("FMU_BUILDER_SOURCES", str(makefile), files))
+    partial.replace(makefile)
+    return 0
 
 
 if __name__ == "__main__":
