@@ -1,4 +1,5 @@
-"""Command line of the FMU builder: `python -m fmu build|check|accuracy|reference|crosscheck-opensim|sources`."""
+"""Command line of the FMU builder: `python -m fmu COMMAND`, COMMAND one of build, check, accuracy,
+reference, crosscheck-opensim, sources."""
 
 from __future__ import annotations
 
