@@ -110,8 +110,9 @@ def _runtime_numbers(design_json: str) -> RuntimeNumbers:
 
 def runtime_numbers(loop: ClosedLoop) -> RuntimeNumbers:
     """The numbers the continuous design values move (the readings' unknowns and the structure options'
-    values, pipeline/study/readings.py), found by moving each to both ends of its range: the entries of the
-    current map and of the network that change. Which entries are inputs never changes a result, only which designs share a library."""
+    values, pipeline/study/readings.py), found by moving each to both ends of its range: the entries of
+    the current map and of the network that change. Which entries are inputs never changes a result, only
+    which designs share a library."""
     fields = {f.name: getattr(loop.design, f.name) for f in dataclasses.fields(BalanceDesign)}
     fields["free_parameters"] = dict(fields["free_parameters"])
     fields["tension_gain_nA_per_N"] = None
