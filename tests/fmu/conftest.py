@@ -16,6 +16,15 @@ def plant(plant_fmu):
         yield fmu
 
 
+@pytest.fixture(scope="module")
+def controllers(controller_fmus):
+    """The controller FMUs by FMI version, extracted once per test module."""
+    loaded = {v: LoadedFmu(p) for v, p in controller_fmus.items()}
+    yield loaded
+    for fmu in loaded.values():
+        fmu.close()
+
+
 @dataclass(frozen=True)
 class Target:
     """An FMU for the tests of misuse that every FMU of ours must pass, with the names they need."""

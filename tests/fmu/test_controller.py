@@ -33,14 +33,6 @@ NEURON_TOL_MV = 1e-9
 REPO = Path(__file__).resolve().parents[2]
 
 
-@pytest.fixture(scope="module")
-def controllers(controller_fmus):
-    loaded = {v: LoadedFmu(p) for v, p in controller_fmus.items()}
-    yield loaded
-    for fmu in loaded.values():
-        fmu.close()
-
-
 def test_both_versions_validate_and_export_fmi_functions_only(controller_fmus, capsys):
     assert check_fmus(list(controller_fmus.values()))
     assert capsys.readouterr().out.count("valid, exports") == 2

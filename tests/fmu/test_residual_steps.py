@@ -31,14 +31,6 @@ INPUTS = {"ankle_angle": 0.03, "tension_cw": 400.0, "tension_ccw": 20.0}
 
 
 @pytest.fixture(scope="module")
-def controllers(controller_fmus):
-    loaded = {v: LoadedFmu(p) for v, p in controller_fmus.items()}
-    yield loaded
-    for fmu in loaded.values():
-        fmu.close()
-
-
-@pytest.fixture(scope="module")
 def plants(plant_fmus):
     loaded = {v: LoadedFmu(p) for v, p in plant_fmus.items()}
     yield loaded
