@@ -406,7 +406,7 @@ def run(args) -> int:
     from pipeline.run.provenance import record
     from pipeline.study.balance import STUDY_PSO
     from pipeline.study.profile import load_profile
-    from pipeline.study.schema import check_profile_keys
+    from pipeline.study.profile_schema import check_profile_keys
 
     check_output_path(args.out)
     fmu = args.fmu or DEFAULT_DRIVEN_FMU

@@ -51,7 +51,7 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from pipeline.comparison.run import compare
-    from pipeline.study.schema import check_profile_keys
+    from pipeline.study.profile_schema import check_profile_keys
 
     # --seeds and --budgets stand for the profile's keys, and are held to their bounds
     check_profile_keys("the command line", "comparison", seeds=args.seeds, budgets=args.budgets)

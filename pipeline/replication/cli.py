@@ -146,7 +146,7 @@ def run_more_seeds(
     from pipeline.optimize.resources import prepare_run
     from pipeline.optimize.run import run_optimization
     from pipeline.study.profile import load_profile
-    from pipeline.study.schema import check_profile_keys
+    from pipeline.study.profile_schema import check_profile_keys
 
     base = load_profile(profile_name, reading=reading)
     # --seeds stands for the profile's key, and is held to its bounds

@@ -66,7 +66,7 @@ class ProfileError(ValueError):
 @dataclass(frozen=True)
 class CMAESSettings:
     """A profile's [cmaes] section (pipeline.optim.cmaes.CMAESConfig without what comes from the PSO's);
-    its defaults and their owners: pipeline.study.schema.CMAESSection."""
+    its defaults and their owners: pipeline.study.profile_schema.CMAESSection."""
 
     population: int | None
     sigma: float
@@ -140,7 +140,7 @@ def load_profile(
     """A built-in profile by name or a profile file; `seed`, `cost`, `reading` (of the study's open
     choices, pipeline.study.readings) and `optimizer` override the file's values (and are checked as
     they are)."""
-    from pipeline.study.schema import ProfileFile  # pydantic: only when a profile is read
+    from pipeline.study.profile_schema import ProfileFile  # pydantic: only when a profile is read
 
     path, data = read_toml(name_or_path, PROFILE_DIR, "profile", ProfileError)
     overrides = {

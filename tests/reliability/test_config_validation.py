@@ -14,7 +14,8 @@ from hypothesis import strategies as st
 
 from pipeline.study.experiment import ExperimentError, load_experiment
 from pipeline.study.profile import ProfileError, load_profile
-from pipeline.study.schema import ExperimentFile, ProfileFile
+from pipeline.study.profile_schema import ProfileFile
+from pipeline.study.schema import ExperimentFile
 
 SCALARS = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True),
@@ -238,7 +239,7 @@ def test_an_experiment_changed_in_code_is_checked_against_the_same_bounds():
 
 
 def test_command_line_values_for_profile_keys_are_held_to_the_keys_bounds():
-    from pipeline.study.schema import check_profile_keys
+    from pipeline.study.profile_schema import check_profile_keys
 
     check_profile_keys("the command line", "comparison", seeds=3, budgets=[0.5, 1.0])
     check_profile_keys("the command line", "comparison", seeds=None, budgets=None)
