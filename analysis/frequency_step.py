@@ -256,7 +256,7 @@ def _run(fmu_path, experiment, params_path, out: Path, protocol, study_values, s
         "linear_prediction": {c.condition.label: c.validation() for c in result.conditions},
         "upright": {
             k: upright[k]
-            for k in ("exists", "reason", "closed_loop_stable", "max_real_pole_per_s")
+            for k in ("exists", "linearizable", "reason", "closed_loop_stable", "max_real_pole_per_s")
             if k in upright
         },
         "quiet_stance": result.quiet_stance,
