@@ -28,7 +28,7 @@ import json
 import sys
 from pathlib import Path
 
-from analysis import bench, humanfit
+from analysis import bench, humanfit, subject_sinusoid
 from analysis.frequency_step import STUDY_VALUES
 from fmu.paths import check_new_file
 from pipeline.cli import run_command
@@ -80,6 +80,7 @@ def main(argv: list[str] | None = None) -> int:
         help="replace the report in --out (the files an earlier report wrote) and the file --results names",
     )
     bench.register(sub)
+    subject_sinusoid.register(sub)
     humanfit.register(sub)
     args = parser.parse_args(argv)
     if args.command in ("bench", "fit-human", "score-subject"):

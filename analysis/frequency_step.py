@@ -171,7 +171,7 @@ def run_frequency(
         if reading is not None:
             experiment = with_reading(experiment, reading)
     if subject is not None:
-        from analysis.humanfit import load_subject
+        from analysis.subject import load_subject
 
         experiment, params_path = load_subject(Path(subject), experiment)
     changes = {"amplitudes_deg": tuple(amplitudes_deg or ()), "cycles": cycles}

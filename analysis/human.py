@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis.frequency import FRFCurve
+from analysis.frf.curve import FRFCurve
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
 HUMAN_FRF_CSV = DATA_DIR / "human_tilt_frf_comtest.csv"

@@ -1,60 +1,31 @@
 """The SNS fitted to people: CMA-ES over the network's free parameters and the reading's continuous network
 unknowns, minimizing the distance of its PRTS sway responses from the human group's (docs/analysis.md).
 
-The subject is run the way the human data were taken (analysis/data/README.md): the 80-state PRTS, eyes
-closed (the SNS has no vision), at the data's amplitudes (0.5 and 1 deg p-p), through the driven-platform
-plant on the compiled path, with one more run on a still platform for its tonic tension. Its FRF is
-Peterka's estimate (analysis.frequency). The cost of a candidate is
-
-    mean over conditions and bands of  c * (z_gain^2 + z_phase^2) + (1 - c) * 2 * Z_INCOHERENT^2
-    + sum over muscles of  max(0, tonic tension % of F_max - TONIC_LIMIT_PERCENT)^2 / TONIC_SCALE^2
-
-with z the band's log-gain and circular-phase z-scores against the group (analysis.human.z_scores: the
-human SD is the unit) and c its coherence: a band whose response does not follow the tilt counts as far
-outside, so an erratic subject is not rewarded for its noise. A run that fails costs the optimizer's
-penalty. The fit never reads the 242-state protocol, the other amplitudes or the study's sinusoid: those
-are its out-of-sample checks (``python -m analysis frequency`` on the fitted subject).
+A candidate is a subject (analysis.subject): its cost is analysis.subject's distance from people under the
+human data's conditions, with its penalties on tonic tension and on resting on the ankle stop. A run that
+fails costs the optimizer's penalty. The candidates of a generation run in lockstep, one chunk per worker
+(analysis.subject.run_subjects: each candidate's cost is the one it gets alone). The fit never reads the
+242-state protocol, the other amplitudes or the study's sinusoid: those are its out-of-sample checks
+(``python -m analysis frequency`` and ``score-subject`` on the fitted subject).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 import time
 from pathlib import Path
 
 import numpy as np
 
-from analysis.frequency import estimate_band_frequency_response
-from analysis.human import compare_with_human, load_human_frfs, matching_condition
-from analysis.protocol import stimulus_of
-from pipeline.cosim.compiled import CompiledClosedLoop
-from pipeline.cosim.master import held_platform
-from pipeline.optim.pso import Problem
+from analysis.subject import TONIC_LIMIT_PERCENT, Z_INCOHERENT, run_subjects, subject_of
+from pipeline.optim.problem import Problem
 from pipeline.run.rundir import OutputFolder, add_force_option, check_output_path
 from pipeline.study.balance import FREE_PARAMETER_RANGES, HUMAN_FIT_OPTIONS, build_balance_network
-from pipeline.study.experiment import Experiment, shortened
+from pipeline.study.experiment import Experiment
 from pipeline.study.profile import DEFAULT_TONIC_RANGE
-from pipeline.study.protocol import HUMAN_AMPLITUDES_DEG, HUMAN_PRTS_STATES, Condition
 from pipeline.study.readings import STRUCTURE_VALUES, UNKNOWN_BY_NAME, UNKNOWNS, Unknown
 
-#: the z of a band whose coherence is 0: four SD from people, in gain and in phase
-Z_INCOHERENT = 4.0
-#: tonic tension allowed in quiet stance, % of F_max per muscle, and the excess that costs as much as one
-#: band 1 SD off. No stored source gives people's quiet-stance activation in % of maximal force; 10 % is a
-#: project choice, low enough that the controller cannot stand by co-contraction (docs/analysis.md)
-TONIC_LIMIT_PERCENT = 10.0
-TONIC_SCALE = 2.0
-#: the cost of a subject that rests on the ankle stop for a whole run: as much again as following nothing
-#: (every band incoherent). A subject that leans on the stop moves with the platform (gain 1, phase 0 at low
-#: frequencies), closer to people's low-frequency response than one that sways and falls: without this term
-#: the fit prefers a fallen subject (measured: the first structured fit ended on the stop, cost 20.6)
-ON_STOP_COST = 2.0 * Z_INCOHERENT**2
-#: an ankle within this of its stop's limit counts as resting on it: the stop's softplus already carries a
-#: leaning body there (one without angle feedback rests at 7.9 deg of the 8 deg limit), and a subject that
-#: sways as people do under a 1 deg p-p tilt comes nowhere near
-ON_STOP_MARGIN_DEG = 1.0
 #: the motor neurons' tonic drive, an unknown of the readings that is also an option of the fit
 TONIC_DRIVE = UNKNOWN_BY_NAME["sum_bias_nA"]
 #: the network unknowns of the readings that the fit always moves (continuous, target "design")
@@ -68,11 +39,6 @@ OPTION_PARAMETERS: dict[str, tuple[Unknown, ...]] = {**STRUCTURE_VALUES, "tonic_
 assert tuple(OPTION_PARAMETERS) == HUMAN_FIT_OPTIONS
 #: the synapse parameters' search half-band around the seed (fraction)
 SYNAPSE_BAND = 0.5
-
-
-def fit_conditions(cycles: int) -> list[Condition]:
-    """The human data's conditions: 80-state PRTS at each of its amplitudes."""
-    return [Condition(HUMAN_PRTS_STATES, a, cycles) for a in HUMAN_AMPLITUDES_DEG]
 
 
 def fitted_values(options=HUMAN_FIT_OPTIONS) -> tuple[Unknown, ...]:
@@ -131,111 +97,26 @@ def split(names, x) -> tuple[dict[str, float], dict[str, float]]:
     return free, {k: v for k, v in values.items() if k not in free}
 
 
-def subject_of(experiment: Experiment, design_values: dict[str, float]) -> Experiment:
-    """The experiment with a candidate's design values in its [design] section."""
-    return dataclasses.replace(experiment, design={**experiment.design, **design_values})
-
-
-def band_cost(comparison: dict) -> float:
-    """Mean over the bands of c (z_gain^2 + z_phase^2) + (1 - c) 2 Z_INCOHERENT^2."""
-    terms = []
-    for b in comparison["bands"]:
-        c = (
-            0.0
-            if b["coherence"] is None or not math.isfinite(b["coherence"])
-            else min(max(b["coherence"], 0.0), 1.0)
-        )
-        terms.append(c * (b["gain_z"] ** 2 + b["phase_z"] ** 2) + (1.0 - c) * 2.0 * Z_INCOHERENT**2)
-    return float(np.mean(terms))
-
-
-def tonic_penalty(tonic_percent: dict[str, float]) -> float:
-    return float(sum(max(0.0, p - TONIC_LIMIT_PERCENT) ** 2 for p in tonic_percent.values()) / TONIC_SCALE**2)
-
-
-def on_stop_penalty(on_stop_fraction: dict[str, float]) -> float:
-    """ON_STOP_COST times the mean over the runs of the share of time the ankle rests on its stop."""
-    return ON_STOP_COST * float(np.mean(list(on_stop_fraction.values())))
-
-
-def run_subject(driven_fmu, experiment: Experiment, free: np.ndarray, cycles: int) -> dict:
-    """One subject through the human conditions and a still platform: each condition's comparison with
-    people, the quiet-stance tonic tension, the cost; None entries where a run failed."""
-    conditions = fit_conditions(cycles)
-    stimuli = [stimulus_of(c) for c in conditions]
-    period = stimuli[0].period_s
-    x = shortened(experiment, cycles * period)
-    human = load_human_frfs()
-    n_runs = len(conditions) + 1
-    with CompiledClosedLoop(driven_fmu, x, n_runs) as loop:
-        platform = np.zeros((n_runs, loop.n_steps, 2))
-        for i, st in enumerate(stimuli):
-            platform[i] = held_platform(
-                st.position, st.velocity, loop.n_steps, x.simulation.communication_step_s
-            )
-        trajectories = loop.run(np.tile(free, (n_runs, 1)), platform=platform)
-        f_max = loop.plant_constants.max_tension_N  # F_max, the muscles' cap (not the cost's T_max)
-        on_stop_deg = math.degrees(loop.plant_constants.joint_limit_rad) - ON_STOP_MARGIN_DEG
-    failed = [f.message for f in trajectories.failures if f is not None]
-    if failed:
-        return {"cost": math.inf, "failure": failed[0]}
-    t = trajectories.time_s[:-1]
-    comparisons = {}
-    for i, (condition, st) in enumerate(zip(conditions, stimuli, strict=True)):
-        body = np.radians(trajectories.data["body_angle_deg"][i, :-1])
-        frf = estimate_band_frequency_response(t, st.position(t), body, st, label=condition.label)
-        comparisons[condition.label] = compare_with_human(
-            frf, matching_condition(human, condition.amplitude_deg)
-        )
-    settled = trajectories.time_s >= period
-    quiet = len(conditions)
-    tonic = {
-        m: 100.0 * float(np.mean(trajectories.data[f"tension_{m}_N"][quiet, settled])) / f_max
-        for m in ("cw", "ccw")
-    }
-    runs = [c.label for c in conditions] + ["quiet_stance"]
-    on_stop = {
-        run: float(np.mean(np.abs(trajectories.data["ankle_angle_deg"][i]) >= on_stop_deg))
-        for i, run in enumerate(runs)
-    }
-    cost = float(np.mean([band_cost(c) for c in comparisons.values()]))
-    cost += tonic_penalty(tonic) + on_stop_penalty(on_stop)
-    return {
-        "cost": cost,
-        "comparisons": comparisons,
-        "quiet_tonic_percent_fmax": tonic,
-        "on_stop_fraction": on_stop,
-    }
+def candidates(experiment: Experiment, names: tuple, X) -> list[tuple[dict[str, float], np.ndarray]]:
+    """Candidates of the search as subjects (design values, free parameters in the network's order)."""
+    subjects = []
+    for x in X:
+        free, design_values = split(names, x)
+        spec = build_balance_network(subject_of(experiment, design_values).balance_design())
+        subjects.append((design_values, np.array([free[n] for n in spec.free_parameter_names()])))
+    return subjects
 
 
 def run_candidate(driven_fmu, experiment: Experiment, names: tuple, x, cycles: int) -> dict:
-    """run_subject for a candidate of the search: its network unknowns set, its free parameters in the
-    network's order."""
-    free, design_values = split(names, x)
-    subject = subject_of(experiment, design_values)
-    spec = build_balance_network(subject.balance_design())
-    return run_subject(
-        Path(driven_fmu), subject, np.array([free[n] for n in spec.free_parameter_names()]), cycles
-    )
+    """analysis.subject.run_subject for a candidate of the search."""
+    return run_subjects(Path(driven_fmu), experiment, candidates(experiment, names, [x]), cycles)[0]
 
 
-def evaluate_candidate(driven_fmu, experiment: Experiment, names: tuple, x, cycles: int) -> float:
-    """The cost of one candidate (a worker's job: experiment and names travel with it)."""
-    return run_candidate(driven_fmu, experiment, names, x, cycles)["cost"]
-
-
-def load_subject(fit_dir: Path, experiment: Experiment) -> tuple[Experiment, Path]:
-    """A fitted subject (a folder of fit-human) on `experiment`: the experiment with its fitted design
-    values, and its free-parameter file. Refuses a subject fitted under another reading."""
-    from pipeline.run.files import read_json
-
-    fitted = read_json(fit_dir / "fit.json", ValueError, "run python -m analysis fit-human first")
-    if fitted["reading"] != experiment.reading:
-        raise ValueError(
-            f"--subject {fit_dir} was fitted under the reading {fitted['reading']!r}, this analysis runs "
-            f"{experiment.reading!r}"
-        )
-    return subject_of(experiment, fitted["design_values"]), fit_dir / "best_params.json"
+def evaluate_candidates(driven_fmu, experiment: Experiment, names: tuple, X, cycles: int) -> list[float]:
+    """The costs of a chunk of candidates, run in lockstep (a worker's job: experiment and names travel
+    with it)."""
+    records = run_subjects(Path(driven_fmu), experiment, candidates(experiment, names, X), cycles)
+    return [r["cost"] for r in records]
 
 
 def seed_values(experiment: Experiment, table: dict[str, float] | None) -> dict[str, float]:
@@ -262,12 +143,14 @@ def fit(
     """Run the fit with these options on `executor`, checkpointed in `out`: (the CMA-ES result, the best
     subject's run_subject record, its free parameters, its fitted design values)."""
     from pipeline.optim import cmaes
-    from pipeline.optim.pso.progress import EpochProgress
+    from pipeline.optim.progress import EpochProgress
 
     problem = fit_problem(experiment, start, tonic_range, options)
 
     def evaluate(X):
-        return np.array(executor.map(evaluate_candidate, [(experiment, problem.names, x, cycles) for x in X]))
+        chunks = [c for c in np.array_split(np.asarray(X), executor.slots()) if len(c)]
+        costs = executor.map(evaluate_candidates, [(experiment, problem.names, c, cycles) for c in chunks])
+        return np.concatenate(costs)
 
     result = cmaes.minimize(
         evaluate,
@@ -314,36 +197,7 @@ def subject_toml(experiment: Experiment, design_values: dict[str, float]) -> str
     return "\n".join(lines) + "\n"
 
 
-def score_subject(fit_dir: Path, plant_fmu: Path, experiment: Experiment) -> dict:
-    """The fitted subject at the study's own task, never fitted to it: the experiment's sinusoidal
-    platform through the plant FMU, scored by the scorecard's rows for a tuned design (tracking and
-    co-activation, pipeline.replication.scorecard)."""
-    from pipeline.replication.run import score_design
-    from pipeline.study.params import load_params
-
-    subject, params = load_subject(fit_dir, experiment)
-    free = load_params(params, build_balance_network(subject.balance_design()))
-    claims = score_design(subject, plant_fmu, free)
-    return {
-        "experiment": subject.to_dict(),
-        "claims": [c.to_dict() for c in claims],
-        "passed": sum(c.passed for c in claims),
-        "total": len(claims),
-    }
-
-
 def register(subparsers) -> None:
-    s = subparsers.add_parser(
-        "score-subject",
-        help="the fitted subject on the study's sinusoid, scored by the scorecard (out of sample)",
-        description=score_subject.__doc__,
-    )
-    s.add_argument("--profile", default="paper", help="the profile whose experiment (sinusoid) is run")
-    s.add_argument("--subject", type=Path, required=True, metavar="FIT_DIR", help="a folder of fit-human")
-    s.add_argument("--fmu", type=Path, help="the plant FMU with its own platform (default: the project's)")
-    s.add_argument("--out", type=Path, required=True, help="output folder")
-    add_force_option(s)
-    s.set_defaults(func=run_score_subject)
     p = subparsers.add_parser(
         "fit-human",
         help="fit the SNS to people's PRTS sway responses (CMA-ES; the SNS as a human subject)",
@@ -378,23 +232,6 @@ def register(subparsers) -> None:
     p.add_argument("--out", type=Path, required=True, help="output folder")
     add_force_option(p)
     p.set_defaults(func=run)
-
-
-def run_score_subject(args) -> int:
-    from fmu.freshness import DEFAULT_PLANT_FMU, require_current_fmu
-    from pipeline.cosim.runfiles import write_json
-    from pipeline.run.provenance import record
-    from pipeline.study.profile import load_profile
-
-    check_output_path(args.out)
-    fmu = args.fmu or DEFAULT_PLANT_FMU
-    require_current_fmu(fmu)
-    scored = score_subject(args.subject, fmu, load_profile(args.profile).base_experiment)
-    with OutputFolder(args.out, "score-subject", force=args.force) as folder:
-        write_json(folder.path / "sinusoid.json", scored | {"provenance": record({"fmu": fmu})})
-    for c in scored["claims"]:
-        print(f"{c['id']}: {'PASS' if c['passed'] else 'FAIL'} ({c['value']})")
-    return 0
 
 
 def run(args) -> int:

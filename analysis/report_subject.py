@@ -7,7 +7,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from analysis.humanfit import OPTION_PARAMETERS, TONIC_LIMIT_PERCENT
+from analysis.humanfit import OPTION_PARAMETERS
+from analysis.subject import TONIC_LIMIT_PERCENT
 from pipeline.run.files import read_json
 from pipeline.study.balance import STUDY_PSO
 

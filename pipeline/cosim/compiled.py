@@ -43,7 +43,7 @@ from pipeline.sns.model import SpecError
 from pipeline.sns.network import CompiledNetwork
 from pipeline.study.balance import BalanceDesign, build_balance_network, tension_gain_for
 from pipeline.study.readings import STRUCTURE_VALUES, UNKNOWNS, Unknown
-from pipeline.study.signals import PLANT_OUTPUTS, input_map
+from pipeline.study.signals import PLANT_OUTPUTS, InputMap, input_map
 
 log = logging.getLogger("pipeline.cosim.compiled")
 
@@ -175,12 +175,15 @@ def _code_key(loop: ClosedLoop, runtime: RuntimeNumbers) -> str:
     """A digest of everything the generated SNS code depends on: the network's numbers (its runtime
     entries excluded), its wiring and free parameters, the current map (its runtime entries excluded), the
     SNS steps. Cheap to compute, so that a loop of a known design does not regenerate anything."""
-    net, sim = loop.network, loop.experiment.simulation
+    return _code_digest(loop.network, loop.input_map, loop.experiment.simulation, runtime)
+
+
+def _code_digest(net: CompiledNetwork, current_map: InputMap, sim, runtime: RuntimeNumbers) -> str:
     digest = hashlib.sha256()
     masked = {f: v.copy() for f, v in net._base.items()}
     for field, column in runtime.network_entries:
         masked[field][0, column] = np.nan
-    a, b = loop.input_map.A.copy(), loop.input_map.b
+    a, b = current_map.A.copy(), current_map.b
     for i, j in runtime.map_entries:
         a[i, j] = np.nan
     for array in (*(masked[f] for f in sorted(masked)), *net.topology.matrices(), a, b):
@@ -225,10 +228,20 @@ def _build_library(function: ca.Function) -> Path:
 class CompiledClosedLoop(ClosedLoop):
     """A ClosedLoop whose run() loops in C; same inputs, same outputs, same FMU instances."""
 
-    def __init__(self, fmu_path, experiment, n_sets: int = 1, record_states: bool = False):
+    def __init__(self, fmu_path, experiment, n_sets: int = 1, record_states: bool = False, designs=None):
+        """designs: optionally, each run's own design values (a mapping of BalanceDesign fields over the
+        experiment's [design], as an experiment's [design] section gives them). The runs of one loop may
+        differ in the continuous values that are runtime numbers (the readings' unknowns and the structure
+        options' values), not in the wiring; a design of another wiring is refused."""
         super().__init__(fmu_path, experiment, n_sets, record_states)
         self.runtime = runtime_numbers(self)
-        self._numbers = self.runtime.values(self.network, self.input_map.A)
+        if designs is None:
+            self._lanes = None
+            numbers = np.tile(self.runtime.values(self.network, self.input_map.A), (n_sets, 1))
+        else:
+            self._lanes = self._lane_designs(designs)
+            numbers = np.array([self.runtime.values(net, m.A) for net, m in self._lanes])
+        self._numbers = np.ascontiguousarray(numbers)
         run = _library(self, self.runtime).closed_loop_run
         run.restype = c_int
         run.argtypes = [
@@ -270,6 +283,37 @@ class CompiledClosedLoop(ClosedLoop):
             )
         )
 
+    def _lane_designs(self, designs) -> list[tuple[CompiledNetwork, InputMap]]:
+        """Each run's network and current map, checked to share this loop's generated code."""
+        designs = list(designs)
+        if len(designs) != self.n_sets:
+            raise ValueError(f"this closed loop runs {self.n_sets} runs, got {len(designs)} designs")
+        key = _code_key(self, self.runtime)
+        lanes = []
+        for i, values in enumerate(designs):
+            lane = dataclasses.replace(self.experiment, design={**self.experiment.design, **values})
+            base = lane.balance_design()
+            design = dataclasses.replace(base, tension_gain_nA_per_N=tension_gain_for(self.t_max, base))
+            net, current_map = CompiledNetwork(build_balance_network(design)), input_map(design)
+            if _code_digest(net, current_map, self.experiment.simulation, self.runtime) != key:
+                raise ValueError(
+                    f"run {i}'s design {dict(values)} changes the network's wiring or a number that is not"
+                    " a runtime input; the runs of one closed loop may differ only in runtime numbers"
+                )
+            lanes.append((net, current_map))
+        return lanes
+
+    def start_run(self, free_parameters=None, plant_overrides=None, platform=None):
+        state = super().start_run(free_parameters, plant_overrides, platform)
+        if self._lanes is not None:  # each run at rest in its own design, as it would be alone
+            for i, (net, current_map) in enumerate(self._lanes):
+                params = net.parameters(state.free[i : i + 1])
+                state.voltages[i] = net.initial_state(params, I_app=current_map.currents(state.y[i : i + 1]))[
+                    0
+                ]
+            state.update_motor(self.network)
+        return state
+
     def run(self, free_parameters=None, plant_overrides=None, platform=None, progress=None) -> Trajectories:
         sim = self.experiment.simulation
         h_s = sim.communication_step_s
@@ -285,7 +329,7 @@ class CompiledClosedLoop(ClosedLoop):
         record[:, 0, :n_out], record[:, 0, n_out : n_out + 2] = y, motor
         record[:, 0, n_out + 2 :] = V[:, :n_recorded]
         failed_at = np.zeros(self.n_sets, dtype=np.int64)
-        numbers = np.ascontiguousarray(np.tile(self._numbers, (self.n_sets, 1)))
+        numbers = self._numbers
         components = (c_void_p * self.n_sets)(*[s.component for s in self.plant.instances])
         inputs = self.plant.input_names
         in_vr = (c_uint * len(inputs))(*[self.fmu.vr[n] for n in inputs])

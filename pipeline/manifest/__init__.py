@@ -169,7 +169,7 @@ STEPS: tuple[Step, ...] = (
         "sinusoid_fitted", "sinusoid_fitted", "sinusoid.json", "analysis",
         (("score-subject", "--profile", "{profile}", "--subject", "{run}/fit_human", "--fmu", "{plant}",
           "--force", "--out", "{out}"),),
-        ("analysis.humanfit",), fmus=("plant",), after=("fit_human",),
+        ("analysis.subject_sinusoid",), fmus=("plant",), after=("fit_human",),
     ),
     Step(
         "replication", "replication", "scorecard.json", "pipeline",

@@ -10,9 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipeline.optim.progress import resolve_progress
-
-DEFAULT_BAND = 0.2
-"""Default half-width of the bounds around each seed value, as a fraction of that value (+/- 20 %)."""
+from pipeline.optim.settings import DEFAULT_BAND, check_band, check_log_range
 
 
 def _vector(owner, name, values, n=None):
@@ -54,28 +52,6 @@ def _names(owner, names, n):
 
 def _label(names, i):
     return f"[{i}] ({names[i]!r})"
-
-
-def check_band(band):
-    """``band`` as a float if it is a fraction in (0, 1): a band of 1 or more would let a bound cross zero
-    and flip the parameter's sign. A ValueError saying so otherwise (the one statement of the range, for
-    :func:`band_bounds` and for the settings files that give a band)."""
-    if isinstance(band, bool) or not isinstance(band, int | float) or not 0.0 < band < 1.0:
-        raise ValueError(f"band must be a fraction in (0, 1) so signs are kept, got {band!r}")
-    return float(band)
-
-
-def check_log_range(log_range):
-    """``(lower, upper)`` as floats if they are finite factors with 0 < lower < 1 < upper (the range must
-    contain the seed); otherwise a ValueError saying what was expected (for :func:`subproblem` and the
-    settings files, which name the value)."""
-    try:
-        lo, hi = (float(v) for v in log_range)
-    except (TypeError, ValueError) as exc:
-        raise ValueError("expected (lower factor, upper factor)") from exc
-    if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo < 1.0 < hi):
-        raise ValueError("expected factors 0 < lower < 1 < upper")
-    return lo, hi
 
 
 def band_bounds(seed, band=DEFAULT_BAND, names=None):

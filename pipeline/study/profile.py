@@ -38,8 +38,7 @@ import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
-from pipeline.optim.cmaes import CMAESConfig, budget_epochs
-from pipeline.optim.pso import PSOConfig
+from pipeline.optim.settings import CMAESConfig, PSOConfig, budget_epochs
 from pipeline.run.tomlfile import read_model, read_toml
 from pipeline.study.experiment import Experiment, ExperimentError, load_experiment, validate, with_reading
 from pipeline.study.protocol import Protocol

@@ -9,9 +9,7 @@ from typing import Annotated, Literal
 
 from pydantic import AfterValidator, Field
 
-from pipeline.optim.cmaes import CMAESConfig
-from pipeline.optim.problem import DEFAULT_BAND, check_band, check_log_range
-from pipeline.optim.pso import PSOConfig
+from pipeline.optim.settings import DEFAULT_BAND, CMAESConfig, PSOConfig, check_band, check_log_range
 from pipeline.run.tomlfile import read_model
 from pipeline.study.profile import BACKENDS, COSTS, DEFAULT_TONIC_RANGE, OPTIMIZERS
 from pipeline.study.protocol import Protocol

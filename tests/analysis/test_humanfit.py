@@ -1,5 +1,6 @@
-"""The human-FRF fit (analysis.humanfit): its cost on constructed comparisons, its search box, the fitted
-subject's experiment file, and a tiny fit end to end, resumed to the same result."""
+"""The SNS as a human subject (analysis.subject) and its fit to people (analysis.humanfit): the cost on
+constructed comparisons, the search box, a batch of subjects against each alone, the fitted subject's
+experiment file, and a tiny fit end to end, resumed to the same result."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import json
 import numpy as np
 import pytest
 
-from analysis import humanfit
+from analysis import humanfit, subject
 from analysis.__main__ import main
 from analysis.frf.curve import FRFCurve
 from analysis.human import compare_with_human, load_human_frfs
@@ -34,12 +35,12 @@ def comparison(z_gain: float, z_phase: float, coherence: float) -> dict:
 def test_the_band_cost_is_the_coherence_weighted_z_squared_and_an_incoherent_band_is_far(
     z_gain, z_phase, coherence, cost
 ):
-    assert humanfit.band_cost(comparison(z_gain, z_phase, coherence)) == pytest.approx(cost)
+    assert subject.band_cost(comparison(z_gain, z_phase, coherence)) == pytest.approx(cost)
 
 
 def test_tonic_tension_costs_only_above_the_limit():
-    assert humanfit.tonic_penalty({"cw": 9.9, "ccw": 0.0}) == 0
-    assert humanfit.tonic_penalty({"cw": 12.0, "ccw": 14.0}) == pytest.approx((4 + 16) / 4)
+    assert subject.tonic_penalty({"cw": 9.9, "ccw": 0.0}) == 0
+    assert subject.tonic_penalty({"cw": 12.0, "ccw": 14.0}) == pytest.approx((4 + 16) / 4)
 
 
 def test_the_search_box_holds_every_free_parameter_the_network_unknowns_and_the_options():
@@ -60,8 +61,8 @@ def test_the_search_box_holds_every_free_parameter_the_network_unknowns_and_the_
     assert (
         free == start and values["theta_gain_nA_per_deg"] == experiment.balance_design().theta_gain_nA_per_deg
     )
-    subject = humanfit.subject_of(experiment, values).balance_design()
-    assert subject.structure == ("transport_delay", "slow_torque_feedback", "vestibular")
+    design = subject.subject_of(experiment, values).balance_design()
+    assert design.structure == ("transport_delay", "slow_torque_feedback", "vestibular")
 
 
 @pytest.mark.parametrize("option", HUMAN_FIT_OPTIONS)
@@ -73,7 +74,7 @@ def test_a_fit_without_an_option_leaves_its_values_at_the_designs(option):
     dropped = {p.name for p in humanfit.OPTION_PARAMETERS[option]}
     assert not dropped & set(problem.names) and problem.context["options"] == list(others)
     _, values = humanfit.split(problem.names, problem.seed)
-    design = humanfit.subject_of(experiment, values).balance_design()
+    design = subject.subject_of(experiment, values).balance_design()
     assert option not in design.structure
     with pytest.raises(ValueError, match="unknown fit option"):
         humanfit.fit_problem(experiment, start, options=("vision",))
@@ -162,8 +163,8 @@ def test_the_ablation_table_counts_the_bands_each_option_buys_and_refuses_a_wron
 
 
 def test_time_on_the_ankle_stop_costs_its_share_of_following_nothing():
-    assert humanfit.on_stop_penalty({"a": 0.0, "b": 0.0}) == 0
-    assert humanfit.on_stop_penalty({"a": 1.0, "b": 0.5}) == pytest.approx(0.75 * 2 * 4**2)
+    assert subject.on_stop_penalty({"a": 0.0, "b": 0.0}) == 0
+    assert subject.on_stop_penalty({"a": 1.0, "b": 0.5}) == pytest.approx(0.75 * 2 * 4**2)
 
 
 def test_a_subject_without_a_sense_of_angle_rests_on_the_stop_and_pays_for_it(driven_plant_fmu):
@@ -171,15 +172,38 @@ def test_a_subject_without_a_sense_of_angle_rests_on_the_stop_and_pays_for_it(dr
     responses resemble more than a swaying, falling one: the stop's share must show and cost. With almost
     no angle gain nothing holds the body up."""
     experiment = load_profile("quick").base_experiment
-    experiment = humanfit.subject_of(experiment, {"theta_gain_nA_per_deg": 0.01})
+    experiment = subject.subject_of(experiment, {"theta_gain_nA_per_deg": 0.01})
     free = STUDY_PSO
-    spec = humanfit.build_balance_network(experiment.balance_design())
-    record = humanfit.run_subject(
+    spec = subject.build_balance_network(experiment.balance_design())
+    record = subject.run_subject(
         driven_plant_fmu, experiment, np.array([free[n] for n in spec.free_parameter_names()]), 2
     )
     prts = [share for run, share in record["on_stop_fraction"].items() if run.startswith("prts80")]
     assert min(prts) > 0.5
-    bands = np.mean([humanfit.band_cost(c) for c in record["comparisons"].values()])
-    tonic = humanfit.tonic_penalty(record["quiet_tonic_percent_fmax"])
-    on_stop = humanfit.on_stop_penalty(record["on_stop_fraction"])
+    bands = np.mean([subject.band_cost(c) for c in record["comparisons"].values()])
+    tonic = subject.tonic_penalty(record["quiet_tonic_percent_fmax"])
+    on_stop = subject.on_stop_penalty(record["on_stop_fraction"])
     assert record["cost"] == pytest.approx(bands + tonic + on_stop)
+
+
+def test_subjects_run_side_by_side_get_bit_for_bit_the_record_each_gets_alone(driven_plant_fmu):
+    """The fit runs a generation's candidates as lanes of one closed loop, each with its own design
+    values (the structure's delay, gains and time constants) and free parameters: every number of a
+    candidate's record must be the one it gets in a loop of its own, so the fit's result cannot depend on
+    how the candidates were chunked over the workers."""
+    experiment = load_profile("quick").base_experiment
+    start = humanfit.seed_values(experiment, dict(STUDY_PSO))
+    problem = humanfit.fit_problem(experiment, start)
+    rng = np.random.default_rng(3)
+    width = problem.upper - problem.lower
+    X = [problem.seed, *(problem.lower + rng.uniform(0.3, 0.7, (2, problem.n_dims)) * width)]
+    subjects = humanfit.candidates(experiment, problem.names, X)
+    # the two random ones share a wiring (one loop, different delays and gains); the seed's reweighting
+    # ratio of 1 needs no reweighting subnetwork (a loop of its own)
+    assert subjects[1][0]["transport_delay_ms"] != subjects[2][0]["transport_delay_ms"]
+    assert subjects[0][0]["reweighting_ratio"] == 1 > max(s[0]["reweighting_ratio"] for s in subjects[1:])
+    together = subject.run_subjects(driven_plant_fmu, experiment, subjects, 2)
+    for (values, free), record in zip(subjects, together, strict=True):
+        alone = subject.run_subject(driven_plant_fmu, subject.subject_of(experiment, values), free, 2)
+        assert json.dumps(record, sort_keys=True) == json.dumps(alone, sort_keys=True)
+    assert len({r["cost"] for r in together}) == 3

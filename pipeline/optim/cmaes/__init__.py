@@ -14,15 +14,13 @@ See ``docs/optimize.md`` for how it is set up and how it compares with the PSO.
 
 from pipeline.optim.cmaes.strategy import (
     CHECKPOINT_FORMAT,
-    CMAESConfig,
     CMAESResult,
     Generation,
-    budget_epochs,
-    default_population,
     load_checkpoint,
     minimize,
     run_identity,
 )
+from pipeline.optim.settings import CMAESConfig, budget_epochs, default_population
 
 __all__ = [
     "CHECKPOINT_FORMAT",

@@ -31,20 +31,13 @@ from pipeline.optim.checkpoint import (
     encode_envelope,
     resume_or_start,
 )
-from pipeline.optim.config import (
-    DEFAULT_PENALTY,
-    SettingsDict,
-    fingerprint,
-    integer,
-    optional,
-    real,
-    require_real,
-)
+from pipeline.optim.config import fingerprint
 from pipeline.optim.config import run_identity as _run_identity
 from pipeline.optim.evaluate import PenalizedCosts
 from pipeline.optim.history import EpochRecord, RunResult, verify_stored
 from pipeline.optim.problem import Problem, run_arguments
 from pipeline.optim.progress import epoch_hook
+from pipeline.optim.settings import CMAESConfig
 from pipeline.run.files import atomic_write_bytes
 
 logger = logging.getLogger("pipeline.optim.cmaes")
@@ -54,67 +47,6 @@ ALGORITHM_VERSION = 1
 
 CHECKPOINT_FORMAT = "pipeline.optim.cmaes checkpoint"
 CHECKPOINT_VERSION = 1
-
-
-def default_population(n_dims: int) -> int:
-    """pycma's default population size, int(4 + 3 ln n): 7 for the 3 tonic currents, 11 for 14 synapses."""
-    return int(4 + 3 * math.log(n_dims))
-
-
-def budget_epochs(evaluations: int, population: int) -> int:
-    """The epochs after the first generation that stay within ``evaluations`` (the PSO's
-    particles x (epochs + 1)): the largest E with population x (E + 1) <= evaluations."""
-    epochs = evaluations // population - 1
-    if epochs < 0:
-        raise ValueError(f"a budget of {evaluations} evaluations is less than one generation of {population}")
-    return epochs
-
-
-def _fraction(owner, name, value):
-    value = require_real(owner, name, value, positive=True)
-    if value > 1.0:
-        raise ValueError(f"{owner}.{name} must be a fraction of the bound width in (0, 1], got {value!r}")
-    return value
-
-
-@dataclass(frozen=True)
-class CMAESConfig(SettingsDict):
-    """Settings of one CMA-ES run.
-
-    Parameters
-    ----------
-    population : int or None
-        Candidates per generation (lambda, >= 2); None: pycma's default, :func:`default_population`.
-    n_epochs : int
-        Generations after the first (>= 0); the run evaluates population x (n_epochs + 1) candidates
-        unless pycma's own termination criteria (tolfun, tolx, ...) stop it earlier. Not part of the run
-        identity: a finished run can be extended.
-    sigma : float
-        Initial step size as a fraction of every parameter's bound width, in (0, 1]; pycma advises about a
-        quarter of the domain.
-    rng_seed : int
-        Seed of the strategy's ``numpy.random.Generator`` (PCG64); >= 0.
-    penalty : float
-        Cost of a candidate whose evaluation is not finite (as :attr:`pipeline.optim.pso.PSOConfig.penalty`).
-    """
-
-    population: int | None = None
-    n_epochs: int = 200
-    sigma: float = 0.25
-    rng_seed: int = 0
-    penalty: float = DEFAULT_PENALTY
-
-    def __post_init__(self):
-        self.normalise(
-            ("population", optional(integer(2))),
-            ("n_epochs", integer(0)),
-            ("sigma", _fraction),
-            ("rng_seed", integer(0)),
-            ("penalty", real(positive=True)),
-        )
-
-    def population_for(self, n_dims: int) -> int:
-        return self.population if self.population is not None else default_population(n_dims)
 
 
 def run_identity(problem: Problem, config: CMAESConfig) -> dict:
