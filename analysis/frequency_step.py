@@ -23,6 +23,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
+import math
 import time
 from pathlib import Path
 
@@ -33,7 +34,15 @@ from analysis.bode import Envelope, bode_figure, save_figure
 from analysis.frf.compare import rms_log_gain_error_db, rms_phase_error_deg
 from analysis.frf.curve import FRFCurve
 from analysis.frf.margins import loop_margins
-from analysis.human import SOURCE, compare_with_human, load_human_frfs, matching_condition
+from analysis.human import (
+    SOURCE,
+    compare_with_digitized,
+    compare_with_human,
+    digitized_curve,
+    load_human_frfs,
+    load_peterka2002_curve,
+    matching_condition,
+)
 from analysis.icfit import fit_independent_channel, normalized_parameters
 from analysis.linearize import NoOperatingPoint, NotLinearizable, linearize
 from analysis.peterka import closed_loop_frequency_response
@@ -50,7 +59,7 @@ from pipeline.run.rundir import OutputFolder, check_output_path
 from pipeline.study.balance import STUDY_HILTS, STUDY_PSO
 from pipeline.study.experiment import load_experiment, with_reading
 from pipeline.study.params import load_params
-from pipeline.study.protocol import HUMAN_PRTS_STATES, Protocol
+from pipeline.study.protocol import HUMAN_PRTS_STATES, PETERKA_PRTS_STATES, Protocol
 
 #: the study's own parameter values by column (Tables 1-2)
 STUDY_VALUES = {"hilts": STUDY_HILTS, "pso": STUDY_PSO}
@@ -216,6 +225,11 @@ def _run(fmu_path, experiment, params_path, out: Path, protocol, study_values, s
         if c.condition.states == HUMAN_PRTS_STATES and match is not None:
             comparisons[label] = compare_with_human(c.frf, match)
             errors[label]["human_mean"] = _errors(c.frf, _human_curve(match))
+    peterka2002 = _peterka2002_run(result.conditions)
+    if peterka2002 is not None:
+        write_json(
+            out / "peterka2002.json", compare_with_digitized(peterka2002.frf, load_peterka2002_curve())
+        )
     _write_frf_csv(out / "frf.csv", result.conditions, fits)
     write_json(
         out / "icfit.json",
@@ -238,6 +252,8 @@ def _run(fmu_path, experiment, params_path, out: Path, protocol, study_values, s
     )
     write_json(out / "linearization.json", upright)
     figures = _figures(result.conditions, models, human, fits)
+    if peterka2002 is not None:
+        figures["bode_peterka2002"] = _peterka2002_figure(peterka2002, models)
     for name, fig in figures.items():
         save_figure(fig, out / name)
     protocol_record = {
@@ -275,6 +291,13 @@ def _run(fmu_path, experiment, params_path, out: Path, protocol, study_values, s
                 )
             }
             for k, v in comparisons.items()
+        },
+        "peterka2002": None
+        if peterka2002 is None
+        else {
+            k: v
+            for k, v in compare_with_digitized(peterka2002.frf, load_peterka2002_curve()).items()
+            if k in ("rms_log_gain_db", "rms_phase_deg", "amplitude_deg")
         },
         "plant_constants": constants,
         "parameters": dict(zip(spec.free_parameter_names(), map(float, free), strict=True)),
@@ -365,6 +388,46 @@ def _write_frf_csv(path: Path, conditions: list[ConditionResult], fits: dict) ->
                 ]
             )
     atomic_write_text(path, buffer.getvalue())
+
+
+def _peterka2002_run(conditions: list[ConditionResult]) -> ConditionResult | None:
+    """The run to set beside the digitized Peterka 2002 curve: the 242-state PRTS at its 2 deg p-p."""
+    amplitude = load_peterka2002_curve().amplitude_deg
+    for c in conditions:
+        if (
+            c.frf is not None
+            and c.condition.states == PETERKA_PRTS_STATES
+            and math.isclose(c.condition.amplitude_deg, amplitude)
+        ):
+            return c
+    return None
+
+
+def _peterka2002_figure(run: ConditionResult, models) -> matplotlib.figure.Figure:
+    """Our 2 deg p-p response beside the digitized Peterka 2002 curve (second-hand: illustration only)."""
+    digitized = digitized_curve("peterka2002_digitized", load_peterka2002_curve())
+    key = next(iter(models))
+    lo = min(run.frf.freq_hz[0], digitized.freq_hz[0]) * 0.9
+    hi = max(run.frf.freq_hz[-1], digitized.freq_hz[-1]) * 1.1
+    model = FRFCurve.from_frd(key, closed_loop_frequency_response(models[key], np.geomspace(lo, hi, 200)))
+    styles = {
+        key: {"label": _model_label(key, models[key]), "color": "0.4", "linewidth": 1.2},
+        run.frf.label: {"label": f"SNS, {run.condition.amplitude_deg:g} deg p-p, 242-state PRTS"},
+        digitized.label: {
+            "label": "Peterka 2002 Fig. 5C, digitized second-hand (unverified; phase interpolated)",
+            "color": "k",
+            "marker": "s",
+            "markersize": 4,
+            "linestyle": "none",
+        },
+    }
+    return bode_figure(
+        [model, run.frf, digitized],
+        title="Against Peterka 2002 (2 deg p-p, eyes closed): an illustration, not a test",
+        phase_reference=key,
+        styles=styles,
+        show_coherence=False,
+    )
 
 
 def _figures(conditions, models, human, fits) -> dict:

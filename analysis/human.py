@@ -189,3 +189,81 @@ def band_at(human: HumanCondition, freq_hz: float) -> dict:
         "phase_mean_deg": float(np.interp(x, f, human.phase_mean_deg)),
         "phase_sd_deg": float(np.interp(x, f, human.phase_sd_deg)),
     }
+
+
+#: a second-hand digitization of Peterka 2002's Fig. 5C (analysis/data/README.md): illustration only
+PETERKA_2002_CSV = DATA_DIR / "peterka2002_fig5c_digitized.csv"
+PETERKA_2002_SOURCE = (
+    "Peterka (2002) Fig. 5C, 2 deg p-p 242-state PRTS, eyes closed, as digitized second-hand in the public"
+    " repository Otis-Spunkmeyer/Vestibular-System-Thesis (panel and condition unverified, values snapped"
+    " to grid lines: about +-10 % gain, +-5 deg phase); analysis/data/README.md"
+)
+
+
+@dataclass(frozen=True)
+class DigitizedCurve:
+    """A Bode plot read off a figure: gain, phase and coherence, each at its own frequencies."""
+
+    amplitude_deg: float
+    gain_freq_hz: np.ndarray
+    gain: np.ndarray
+    phase_freq_hz: np.ndarray
+    phase_deg: np.ndarray
+    coherence_freq_hz: np.ndarray
+    coherence: np.ndarray
+
+
+def load_peterka2002_curve(path: Path = PETERKA_2002_CSV) -> DigitizedCurve:
+    """The digitized Peterka 2002 curve (2 deg p-p); its first line is a comment."""
+    path = Path(path)
+    with path.open(newline="") as handle:
+        rows = list(csv.DictReader(line for line in handle if not line.startswith("#")))
+    names = ("gain_freq_hz", "gain", "phase_freq_hz", "phase_deg", "coherence_freq_hz", "coherence")
+    if not rows or set(rows[0]) != set(names):
+        raise ValueError(f"{path}: expected the columns {', '.join(names)}")
+    columns = [np.array([float(r[n]) for r in rows]) for n in names]
+    return DigitizedCurve(2.0, *columns)
+
+
+def compare_with_digitized(curve: FRFCurve, digitized: DigitizedCurve) -> dict:
+    """Our FRF at the digitized points inside its frequency span, gain and unwrapped phase interpolated
+    linearly in log frequency: the gain ratio (ours / digitized) and the phase difference on the nearest
+    360 deg branch at each point, and their RMS (dB, degrees). A picture of likeness, not a test."""
+    log_f = np.log(curve.freq_hz)
+    lo, hi = curve.freq_hz[0], curve.freq_hz[-1]
+
+    def inside(f):
+        return (f >= lo) & (f <= hi)
+
+    g = inside(digitized.gain_freq_hz)
+    ours_gain = np.exp(np.interp(np.log(digitized.gain_freq_hz[g]), log_f, np.log(curve.gain)))
+    p = inside(digitized.phase_freq_hz)
+    ours_phase = np.interp(np.log(digitized.phase_freq_hz[p]), log_f, curve.phase_deg)
+    difference = (ours_phase - digitized.phase_deg[p] + 180.0) % 360.0 - 180.0
+    ratio_db = 20.0 * np.log10(ours_gain / digitized.gain[g])
+    return {
+        "source": PETERKA_2002_SOURCE,
+        "amplitude_deg": digitized.amplitude_deg,
+        "gain": [
+            {"freq_hz": float(f), "digitized": float(d), "ours": float(o), "ratio": float(o / d)}
+            for f, d, o in zip(digitized.gain_freq_hz[g], digitized.gain[g], ours_gain, strict=True)
+        ],
+        "phase": [
+            {"freq_hz": float(f), "digitized_deg": float(d), "ours_deg": float(o), "difference_deg": float(e)}
+            for f, d, o, e in zip(
+                digitized.phase_freq_hz[p], digitized.phase_deg[p], ours_phase, difference, strict=True
+            )
+        ],
+        "rms_log_gain_db": float(np.sqrt(np.mean(ratio_db**2))),
+        "rms_phase_deg": float(np.sqrt(np.mean(difference**2))),
+        "points_outside_span": int((~g).sum() + (~p).sum()),
+    }
+
+
+def digitized_curve(label: str, digitized: DigitizedCurve) -> FRFCurve:
+    """The digitized curve as an FRFCurve at its gain points, for a Bode figure: its phase interpolated
+    onto them linearly in log frequency (held at the ends)."""
+    phase = np.interp(np.log(digitized.gain_freq_hz), np.log(digitized.phase_freq_hz), digitized.phase_deg)
+    return FRFCurve.from_arrays(
+        label, digitized.gain_freq_hz, digitized.gain * np.exp(1j * np.radians(phase))
+    )

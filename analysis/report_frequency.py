@@ -46,6 +46,7 @@ def frequency_report(designs: dict[str, Path]) -> FrequencyReport:
         for name, title in (
             ("bode_human", "against the human data"),
             ("bode_amplitudes", "amplitude dependence"),
+            ("bode_peterka2002", "against Peterka 2002, digitized second-hand (an illustration)"),
         ):
             if (directory / f"{name}.png").is_file():
                 report.figures.append((f"{label}: {title}", directory / f"{name}.png"))
@@ -65,6 +66,7 @@ def frequency_report(designs: dict[str, Path]) -> FrequencyReport:
                 for k, v in fits["fits"].items()
             },
             "protocol_wall_time_s": summary["protocol_wall_time_s"],
+            "peterka2002": summary.get("peterka2002"),
         }
     return report
 
@@ -211,6 +213,13 @@ def _findings(label: str, summary: dict, protocol: dict) -> list[str]:
             f" ({quiet['peak_to_peak_deg']:.2f}° p-p)"
         )
     out.append(text + ".")
+    beside = summary.get("peterka2002")
+    if beside:
+        out.append(
+            f"{label}, {beside['amplitude_deg']:g}° p-p: {beside['rms_log_gain_db']:.1f} dB and"
+            f" {beside['rms_phase_deg']:.0f}° RMS from the digitized Peterka 2002 curve (second-hand, panel"
+            " unverified: an illustration, not a test)."
+        )
     for c in protocol["conditions"]:
         v = c["linear_prediction"]
         if c["failure"]:

@@ -19,6 +19,8 @@ PETERKA_AMPLITUDES_DEG = (0.5, 1.0, 2.0, 4.0, 8.0)
 HUMAN_AMPLITUDES_DEG = (0.5, 1.0)
 #: the stimulus of the human reference data
 HUMAN_PRTS_STATES = 80
+#: Peterka 2002's stimulus (60.5 s cycle)
+PETERKA_PRTS_STATES = 242
 #: the largest peak-to-peak amplitude (deg): twice the joint limit
 MAX_AMPLITUDE_DEG = 16.0
 

@@ -110,3 +110,35 @@ def test_the_human_like_row_judges_the_study_pso_body_against_peoples_band_at_it
     late = human_like_row(_card(2.65, 2.6 + 2.01 * 19.9))  # 2.01 SD later than people
     assert not late["passed"] and late["numbers"]["phase_z"] == pytest.approx(-2.01)
     assert "2 deg p-p" in stiff["metric"]  # the amplitude caveat is stated
+
+
+def test_the_digitized_peterka_2002_curve_is_the_shared_files_and_a_copy_of_it_compares_as_equal():
+    from analysis.human import compare_with_digitized, digitized_curve, load_peterka2002_curve
+
+    d = load_peterka2002_curve()
+    # spot values of the file (its first and last rows) and its 2 deg p-p condition
+    assert (d.gain_freq_hz[0], d.gain[0], d.phase_freq_hz[-1], d.phase_deg[-1]) == (
+        0.0143,
+        0.536,
+        2.214,
+        -300.0,
+    )
+    assert d.amplitude_deg == 2.0 and len(d.gain) == len(d.phase_deg) == len(d.coherence) == 15
+    # a response through every digitized point, on a dense grid: ratio 1 and no phase difference; its gain
+    # doubled is 6.02 dB off; a turn of phase is the same response
+    f = np.unique(np.concatenate([np.geomspace(0.01, 3.0, 400), d.gain_freq_hz, d.phase_freq_hz]))
+    gain = np.exp(np.interp(np.log(f), np.log(d.gain_freq_hz), np.log(d.gain)))
+    phase = np.interp(np.log(f), np.log(d.phase_freq_hz), d.phase_deg)
+    same = compare_with_digitized(FRFCurve.from_arrays("same", f, gain * np.exp(1j * np.radians(phase))), d)
+    assert same["rms_log_gain_db"] < 1e-9 and same["rms_phase_deg"] < 1e-9
+    assert same["points_outside_span"] == 0 and len(same["gain"]) == len(same["phase"]) == 15
+    doubled = FRFCurve.from_arrays("doubled", f, 2 * gain * np.exp(1j * np.radians(phase + 360.0)))
+    off = compare_with_digitized(doubled, d)
+    assert off["rms_log_gain_db"] == pytest.approx(20 * np.log10(2)) and off["rms_phase_deg"] < 1e-9
+    # a response that spans less leaves the points outside it out, and says how many
+    narrow = FRFCurve.from_arrays(
+        "narrow", f[(f > 0.05) & (f < 2.0)], np.ones(((f > 0.05) & (f < 2.0)).sum())
+    )
+    assert compare_with_digitized(narrow, d)["points_outside_span"] == 6
+    # the figure's curve passes through the digitized gains
+    np.testing.assert_allclose(digitized_curve("d", d).gain, d.gain)
