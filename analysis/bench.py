@@ -545,6 +545,46 @@ def measure_paper_pso(bench: Bench) -> dict | None:
     }
 
 
+def measure_human_fit_generation(bench: Bench) -> dict:
+    """A generation of the fit to people (the paper's [human_fit]: its population, 80-state PRTS cycles, on
+    one worker's share, half the population on each of two): its candidates, around the study's PSO values
+    with every option, run one closed loop each (as before) and as lanes of one loop (as the fit runs
+    them), CPU seconds per candidate; and the whole fit's projection on two workers."""
+    from analysis.humanfit import candidates, fit_problem, seed_values
+    from analysis.subject import run_subjects
+    from pipeline.study.balance import STUDY_PSO
+
+    experiment, sizes = bench.profile.base_experiment, bench.profile.human_fit
+    problem = fit_problem(experiment, seed_values(experiment, dict(STUDY_PSO)), bench.profile.tonic_range)
+    rng = np.random.default_rng(0)
+    width = problem.upper - problem.lower
+    share = sizes["population"] // 2
+    X = problem.lower + rng.uniform(0.25, 0.75, (share, problem.n_dims)) * width
+    subjects = candidates(experiment, problem.names, X)
+    driven = bench.args.driven_fmu
+
+    def cpu(chunks) -> float:
+        start = time.process_time()
+        for chunk in chunks:
+            run_subjects(driven, experiment, chunk, sizes["cycles"])
+        return (time.process_time() - start) / len(subjects)
+
+    run_subjects(driven, experiment, subjects[:1], 2)  # the library compiled and loaded once
+    alone = cpu([[s] for s in subjects])
+    together = cpu([subjects])
+    generations = sizes["generations"] + 1
+    return {
+        "population": sizes["population"],
+        "candidates_per_worker": share,
+        "cycles": sizes["cycles"],
+        "cpu_s_per_candidate_alone": alone,
+        "cpu_s_per_candidate_in_lockstep": together,
+        "speedup": alone / together,
+        "projected_fit_wall_s_two_workers": together * share * generations,
+        "projected_20x200_wall_s_two_workers": together * 10 * 201,
+    }
+
+
 def measure_replication(bench: Bench) -> dict:
     return replication_times(bench.fmu, bench.profile, bench.args.full, bench.results)
 
@@ -588,6 +628,7 @@ MEASUREMENTS = (
     ("reset", measure_reset),
     ("workers", measure_workers),
     ("prts_protocol", measure_prts_protocol),
+    ("human_fit_generation", measure_human_fit_generation),
     ("dask_overhead", measure_dask_overhead),
     ("paper_pso_projection", measure_paper_pso_projection),
     ("paper_pso_measured", measure_paper_pso),

@@ -66,6 +66,17 @@ def _prts_protocol(results: dict) -> Iterator[str]:
     )
 
 
+def _human_fit_generation(results: dict) -> Iterator[str]:
+    r = results["human_fit_generation"]
+    yield (
+        f"fit to people: {r['cpu_s_per_candidate_alone']:.2f} CPU s per candidate alone,"
+        f" {r['cpu_s_per_candidate_in_lockstep']:.2f} s with {r['candidates_per_worker']} in lockstep"
+        f" ({r['speedup']:.2f}x); the paper's fit projected"
+        f" {r['projected_fit_wall_s_two_workers'] / 60:.1f} min,"
+        f" 20 x 200 {r['projected_20x200_wall_s_two_workers'] / 60:.0f} min on two workers"
+    )
+
+
 def _paper_pso(results: dict) -> Iterator[str]:
     p = results["paper_pso_projection"]
     yield (
@@ -134,6 +145,7 @@ SUMMARY = (
     _workers,
     _dask_overhead,
     _prts_protocol,
+    _human_fit_generation,
     _paper_pso,
     _replication,
     _two_fmu_trial,
