@@ -2,7 +2,8 @@
 
     python -m analysis frequency [--params FILE.json | --study-values pso] [--reading NAME]
                                  [--experiment fsa | --profile quick] [--amplitudes-deg 0.5 1 2]
-                                 [--cycles 6] [--fmu DRIVEN.fmu] --out DIR
+                                 [--cycles 6] [--fmu DRIVEN.fmu] [--workers N] [--cluster ADDR]
+                                 --out DIR
     python -m analysis bench [--full] [--out build/bench/results.json]
     python -m analysis fit-human --profile paper [--without OPTION] --out DIR
     python -m analysis score-subject --profile paper --subject FIT_DIR --out DIR
@@ -32,6 +33,7 @@ from analysis import bench, humanfit, subject_sinusoid
 from analysis.frequency_step import STUDY_VALUES
 from fmu.paths import check_new_file
 from pipeline.cli import run_command
+from pipeline.run.executors import add_cluster_option
 from pipeline.run.rundir import OutputFolder, add_force_option
 
 
@@ -68,6 +70,10 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="the driven-platform plant FMU (default: the project's build/fmu/BlockPersonDrivenPlatform.fmu)",
     )
+    p.add_argument(
+        "--workers", type=int, help="worker processes, one batch of runs each (default: 1, this process)"
+    )
+    add_cluster_option(p, "the protocol's batches of runs")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     add_force_option(p)
     r = sub.add_parser("report", help="the pipeline's HTML report and results.json from a run directory")
@@ -116,6 +122,8 @@ def _frequency(args: argparse.Namespace) -> int:
         reading=args.reading,
         force=args.force,
         subject=args.subject,
+        workers=args.workers,
+        cluster=args.cluster,
     )
     print(
         json.dumps(

@@ -25,6 +25,7 @@ import dataclasses
 import io
 import math
 import time
+from contextlib import nullcontext
 from pathlib import Path
 
 import matplotlib
@@ -52,6 +53,7 @@ from analysis.protocol import ConditionResult, protocol_duration_s, run_protocol
 from fmu.freshness import DEFAULT_DRIVEN_FMU, require_current_fmu
 from pipeline.cosim.master import ClosedLoop, PlantConstants
 from pipeline.cosim.runfiles import write_json
+from pipeline.run.executors import InProcess, check_executor_options, opened_executor
 from pipeline.run.files import atomic_write_text
 from pipeline.run.progress import Progress
 from pipeline.run.provenance import record
@@ -158,6 +160,8 @@ def run_frequency(
     reading: str | None = None,
     force: bool = False,
     subject: Path | None = None,
+    workers: int | None = None,
+    cluster: str | None = None,
 ) -> dict:
     """Peterka's protocol on a design: FRFs, IC fits, human comparison, linearizations; write the files
     into the folder `out` (new, empty, or replaced with `force`: pipeline.run.rundir).
@@ -166,9 +170,14 @@ def run_frequency(
     Tables 1-2), or the design's defaults; ``reading`` replaces the experiment's reading. ``subject``: a
     folder of ``python -m analysis fit-human``, whose fitted design values and free parameters are run
     (its out-of-sample checks).
+
+    The protocol's batches run in this process, one after the other (by default), on `workers` local
+    processes, or on the Dask `cluster` ("local" or a scheduler address; pipeline.run.executors), one job
+    per batch; the results are the same wherever they run, and the summary's provenance says where.
     """
     started = time.perf_counter()
     check_output_path(out)
+    check_executor_options(workers, cluster)
     require_current_fmu(fmu_path)
     if profile is not None:
         from pipeline.study.profile import load_profile
@@ -185,11 +194,18 @@ def run_frequency(
         experiment, params_path = load_subject(Path(subject), experiment)
     changes = {"amplitudes_deg": tuple(amplitudes_deg or ()), "cycles": cycles}
     protocol = protocol.replace(**{k: v for k, v in changes.items() if v})
-    with OutputFolder(out, "frequency", force=force) as folder:
-        return _run(fmu_path, experiment, params_path, folder.path, protocol, study_values, started)
+    # this process unless other workers are asked for: there its progress moves within each batch
+    here = cluster is None and (workers or 1) == 1
+    with (
+        OutputFolder(out, "frequency", force=force) as folder,
+        nullcontext() if here else opened_executor(fmu_path, workers, cluster) as executor,
+    ):
+        return _run(fmu_path, experiment, params_path, folder.path, protocol, study_values, started, executor)
 
 
-def _run(fmu_path, experiment, params_path, out: Path, protocol, study_values, started: float) -> dict:
+def _run(
+    fmu_path, experiment, params_path, out: Path, protocol, study_values, started: float, executor
+) -> dict:
     with ClosedLoop(fmu_path, experiment, 1) as loop:
         if not loop.driven:
             raise ValueError(
@@ -207,8 +223,11 @@ def _run(fmu_path, experiment, params_path, out: Path, protocol, study_values, s
         upright = upright_stability(loop, free)
         body = body_parameters(loop.plant_constants)
         constants = dataclasses.asdict(loop.plant_constants)
+    evaluation = (executor or InProcess(fmu_path)).describe()
     with Progress("frequency protocol", protocol_duration_s(experiment, protocol), "s") as progress:
-        result = run_protocol(fmu_path, experiment, free, protocol, progress=progress.update)
+        result = run_protocol(
+            fmu_path, experiment, free, protocol, progress=progress.update, executor=executor
+        )
     models = literature_models(body)
     human = load_human_frfs()
     fits, comparisons, errors = {}, {}, {}
@@ -306,7 +325,10 @@ def _run(fmu_path, experiment, params_path, out: Path, protocol, study_values, s
         else str(params_path or "defaults"),
         "reading": experiment.reading,
         "protocol_wall_time_s": result.wall_time_s,
-        "provenance": record({"fmu": Path(fmu_path), **({"params": params_path} if params_path else {})}),
+        "provenance": record(
+            {"fmu": Path(fmu_path), **({"params": params_path} if params_path else {})},
+            evaluation=evaluation,
+        ),
     }
     summary["wall_time_s"] = time.perf_counter() - started
     write_json(out / "comparison.json", summary)

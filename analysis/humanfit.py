@@ -20,6 +20,7 @@ import numpy as np
 
 from analysis.subject import TONIC_LIMIT_PERCENT, Z_INCOHERENT, run_subjects, subject_of
 from pipeline.optim.problem import Problem
+from pipeline.run.executors import add_cluster_option, check_executor_options, opened_executor
 from pipeline.run.rundir import OutputFolder, add_force_option, check_output_path
 from pipeline.study.balance import FREE_PARAMETER_RANGES, HUMAN_FIT_OPTIONS, build_balance_network
 from pipeline.study.experiment import Experiment
@@ -226,7 +227,7 @@ def register(subparsers) -> None:
         help="fit without this option of the structure (repeatable; the ablation: docs/analysis.md)",
     )
     p.add_argument("--workers", type=int, help="worker processes (default: all cores)")
-    p.add_argument("--cluster", help='a Dask cluster: "local" or a scheduler address')
+    add_cluster_option(p, "the candidates' evaluations")
     p.add_argument("--fmu", type=Path, help="the driven-platform plant FMU (default: the project's)")
     p.add_argument("--resume", action="store_true", help="continue the fit in --out from its checkpoint")
     p.add_argument("--out", type=Path, required=True, help="output folder")
@@ -238,7 +239,6 @@ def run(args) -> int:
     from fmu.freshness import DEFAULT_DRIVEN_FMU, require_current_fmu
     from pipeline.cosim.runfiles import write_json
     from pipeline.optim.cmaes import CMAESConfig
-    from pipeline.run.executors import open_executor
     from pipeline.run.files import atomic_write_text
     from pipeline.run.provenance import record
     from pipeline.study.balance import STUDY_PSO
@@ -246,6 +246,7 @@ def run(args) -> int:
     from pipeline.study.profile_schema import check_profile_keys
 
     check_output_path(args.out)
+    check_executor_options(args.workers, args.cluster)
     fmu = args.fmu or DEFAULT_DRIVEN_FMU
     require_current_fmu(fmu)
     profile = load_profile(args.profile)
@@ -267,8 +268,8 @@ def run(args) -> int:
         resumable=True,
         keep_on_failure=("checkpoint.json",),
     ) as folder:
-        executor = open_executor(fmu, args.workers, args.cluster)
-        try:
+        with opened_executor(fmu, args.workers, args.cluster) as executor:
+            evaluation = executor.describe()
             result, best, free, design_values = fit(
                 fmu,
                 experiment,
@@ -281,8 +282,6 @@ def run(args) -> int:
                 profile.tonic_range,
                 options,
             )
-        finally:
-            executor.close()
         summary = {
             "profile": args.profile,
             "reading": experiment.reading,
@@ -307,7 +306,7 @@ def run(args) -> int:
                 "tonic_limit_percent_fmax": TONIC_LIMIT_PERCENT,
             },
             "wall_time_s": time.perf_counter() - started,
-            "provenance": record({"fmu": fmu}),
+            "provenance": record({"fmu": fmu}, evaluation=evaluation),
         }
         write_json(folder.path / "fit.json", summary)
         write_json(folder.path / "best_params.json", free)

@@ -146,20 +146,35 @@ def protocol_duration_s(experiment: Experiment, protocol: Protocol) -> float:
 
 
 def run_protocol(
-    driven_fmu, experiment: Experiment, free_parameters, protocol: Protocol, progress=None
+    driven_fmu, experiment: Experiment, free_parameters, protocol: Protocol, progress=None, executor=None
 ) -> ProtocolResult:
     """Run every condition of ``protocol`` with ``experiment``'s design, steps and controller; ``progress``,
-    if given, is called with the simulated seconds done (of protocol_duration_s)."""
+    if given, is called with the simulated seconds done (of protocol_duration_s).
+
+    The batches run here, one after the other (progress moves within each), or, given an ``executor``
+    (pipeline.run.executors: local processes or a Dask cluster), one job per batch on its workers, as many
+    at a time as it has slots (progress moves after each group). The batches are independent, so the
+    results are the same bit for bit wherever they run."""
     started = time.perf_counter()
     conditions = protocol.conditions()
+    batches = _batches(protocol)
+    ends = np.cumsum([batch.experiment(experiment).duration_s for batch in batches])
+    outcomes = []
+    if executor is None:
+        for batch, offset in zip(batches, [0.0, *ends[:-1]], strict=True):
+            report = None if progress is None else (lambda t, offset=offset: progress(offset + t))
+            outcomes.append(_run_batch(driven_fmu, experiment, free_parameters, batch, report))
+    else:
+        size = executor.slots()
+        for start in range(0, len(batches), size):
+            group = batches[start : start + size]
+            outcomes += executor.map(_run_batch, [(experiment, free_parameters, batch) for batch in group])
+            if progress is not None:
+                progress(float(ends[start + len(group) - 1]))
     results: dict[Condition, ConditionResult] = {}
     quiet = None
     simulation_s = simulated_s = 0.0
-    done_s = 0.0
-    for batch in _batches(protocol):
-        report = None if progress is None else (lambda t, offset=done_s: progress(offset + t))
-        found, batch_quiet, timing = _run_batch(driven_fmu, experiment, free_parameters, batch, report)
-        done_s += batch.experiment(experiment).duration_s
+    for found, batch_quiet, timing in outcomes:
         results.update(found)
         quiet = quiet or batch_quiet
         simulation_s, simulated_s = simulation_s + timing[0], simulated_s + timing[1]

@@ -23,6 +23,7 @@ import json
 from pathlib import Path
 
 from fmu.freshness import default_plant_fmu, plant_fmu_help, require_current_fmu
+from pipeline.run.executors import add_cluster_option, check_executor_options
 from pipeline.run.rundir import OutputFolder, add_force_option, check_output_path
 
 
@@ -40,6 +41,7 @@ def register(subparsers) -> None:
     )
     p.add_argument("--reuse", type=Path, nargs="*", default=[], help="finished optimize folders to reuse")
     p.add_argument("--workers", type=int, help="worker processes (default: all cores)")
+    add_cluster_option(p, "the optimizations' evaluations")
     p.add_argument("--fmu", type=Path, help=plant_fmu_help())
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument(
@@ -55,8 +57,7 @@ def run(args: argparse.Namespace) -> int:
 
     # --seeds and --budgets stand for the profile's keys, and are held to their bounds
     check_profile_keys("the command line", "comparison", seeds=args.seeds, budgets=args.budgets)
-    if args.workers is not None and args.workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    check_executor_options(args.workers, args.cluster)
     check_output_path(args.out)
     fmu = default_plant_fmu(args.fmu)
     require_current_fmu(fmu)
@@ -64,6 +65,8 @@ def run(args: argparse.Namespace) -> int:
     with OutputFolder(
         args.out, "compare-optimizers", force=args.force, resume=args.resume, keep_on_failure=("runs/*",)
     ) as folder:
-        record = compare(args.profile, fmu, folder.path, args.workers, args.reuse, args.seeds, args.budgets)
+        record = compare(
+            args.profile, fmu, folder.path, args.workers, args.reuse, args.seeds, args.budgets, args.cluster
+        )
     print(json.dumps({"verdict": record["verdict"]}))
     return 0

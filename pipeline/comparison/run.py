@@ -29,8 +29,9 @@ from scipy.stats import mannwhitneyu  # noqa: E402
 from pipeline.cosim.runfiles import write_json  # noqa: E402
 from pipeline.optimize.cli import RESUMABLE  # noqa: E402
 from pipeline.optimize.resources import prepare_run  # noqa: E402
-from pipeline.optimize.run import STAGES, load_stage, run_optimization  # noqa: E402
+from pipeline.optimize.run import STAGES, evaluations, load_stage, run_optimization  # noqa: E402
 from pipeline.run.files import atomic_write_figure, atomic_write_text  # noqa: E402
+from pipeline.run.provenance import record as provenance  # noqa: E402
 from pipeline.run.rundir import OutputFolder  # noqa: E402
 from pipeline.study.profile import OPTIMIZERS, Profile, load_profile  # noqa: E402
 
@@ -119,9 +120,10 @@ def reusable(paths) -> list[Path]:
 
 
 def run_all(
-    runs: list[Run], fmu: Path, out: Path, workers=None, reuse=(), progress="auto"
+    runs: list[Run], fmu: Path, out: Path, workers=None, reuse=(), progress="auto", cluster=None
 ) -> dict[Run, Path]:
-    """Each run's optimize folder: a reused one, or out/runs/<budget>/<optimizer>/seed_<k> (resumed)."""
+    """Each run's optimize folder: a reused one, or out/runs/<budget>/<optimizer>/seed_<k> (resumed), run
+    on `workers` local processes or on the Dask `cluster`."""
     candidates = [(p, _finished(p)) for p in reusable(reuse)]
     folders = {}
     for run in runs:
@@ -133,10 +135,16 @@ def run_all(
         done = _finished(folder)
         if done is None or not _matches(done, run.profile):
             # under the optimize command's folder rules: locked while it runs, resumed where it stopped
-            n_workers = prepare_run(run.profile, workers, len(STAGES))
+            n_workers = prepare_run(run.profile, workers, len(STAGES), cluster)
             with OutputFolder(folder, "optimize", resume=True, keep_on_failure=RESUMABLE) as held:
                 run_optimization(
-                    run.profile, fmu, held.path, workers=n_workers, resume=True, progress=progress
+                    run.profile,
+                    fmu,
+                    held.path,
+                    workers=n_workers,
+                    resume=True,
+                    progress=progress,
+                    cluster=cluster,
                 )
         folders[run] = folder
     return folders
@@ -383,10 +391,13 @@ def markdown(record: dict) -> str:
     return "\n".join(lines) + f"\n\n{record['verdict']}\n"
 
 
-def compare(profile_name, fmu: Path, out: Path, workers=None, reuse=(), seeds=None, fractions=None) -> dict:
-    """Run (or reuse) every run of the comparison and write out/comparison.{json,md} and the figures."""
+def compare(
+    profile_name, fmu: Path, out: Path, workers=None, reuse=(), seeds=None, fractions=None, cluster=None
+) -> dict:
+    """Run (or reuse) every run of the comparison (on `workers` local processes or on the Dask `cluster`)
+    and write out/comparison.{json,md} and the figures."""
     runs = plan(profile_name, seeds, fractions)
-    folders = run_all(runs, fmu, out, workers, reuse)
+    folders = run_all(runs, fmu, out, workers, reuse, cluster=cluster)
     summary = measure(folders)
     record = {
         "profile": profile_name,
@@ -402,6 +413,7 @@ def compare(profile_name, fmu: Path, out: Path, workers=None, reuse=(), seeds=No
         "cmaes": dataclasses.asdict(runs[0].profile.cmaes),
         "summary": summary,
         "verdict": verdict(summary),
+        "provenance": provenance({"fmu": fmu}, evaluation=evaluations(folders.values())),
     }
     out.mkdir(parents=True, exist_ok=True)
     figures(summary, out)

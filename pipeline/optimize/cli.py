@@ -41,6 +41,7 @@ from fmu.freshness import default_plant_fmu, plant_fmu_help, require_current_fmu
 from pipeline.optim.pso import CONVERGENCE_PATIENCE, CONVERGENCE_RTOL, STOP_CRITERIA
 from pipeline.optimize.resources import prepare_run
 from pipeline.optimize.run import STAGES, run_optimization
+from pipeline.run.executors import add_cluster_option, check_executor_options
 from pipeline.run.interrupt import Interrupted
 from pipeline.run.rundir import OutputFolder, add_force_option, check_output_path
 from pipeline.study.profile import OPTIMIZERS, load_profile
@@ -69,11 +70,7 @@ def register(subparsers) -> None:
     p.add_argument(
         "--workers", type=int, help="worker processes, local or of --cluster local (default: all cores)"
     )
-    p.add_argument(
-        "--cluster",
-        metavar="local|tcp://HOST:PORT",
-        help="evaluate on Dask: a LocalCluster on this machine, or a running scheduler (docs/cluster.md)",
-    )
+    add_cluster_option(p, "the swarms' evaluations")
     continuation = p.add_mutually_exclusive_group()  # --force discards what --resume continues
     continuation.add_argument(
         "--resume", action="store_true", help="continue the run in --out (its checkpoints)"
@@ -96,12 +93,7 @@ def run(args: argparse.Namespace) -> int:
     profile = load_profile(
         args.profile, seed=args.seed, cost=args.cost, reading=args.reading, optimizer=args.optimizer
     )
-    if args.workers is not None and args.workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {args.workers}")
-    if args.cluster is not None:
-        from pipeline.run.cluster import check_cluster
-
-        check_cluster(args.cluster, args.workers)
+    check_executor_options(args.workers, args.cluster)
     fmu = default_plant_fmu(args.fmu)
     require_current_fmu(fmu)
     stages = tuple(STAGES) if args.stage == "both" else (args.stage,)

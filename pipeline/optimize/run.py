@@ -388,3 +388,12 @@ def load_stage(path: Path):
     record_ = json.loads(Path(path).read_text())
     optimizer = record_.get("optimizer", "pso")
     return ENGINES[optimizer].result.from_dict(record_[optimizer])
+
+
+def evaluations(folders) -> dict[str, dict | None]:
+    """Where the evaluations of finished optimizations ran (each result.json's provenance.evaluation: this
+    process, local processes or a Dask cluster), by folder: the provenance of a result read from them."""
+    return {
+        str(folder): json.loads((Path(folder) / "result.json").read_text())["provenance"].get("evaluation")
+        for folder in folders
+    }

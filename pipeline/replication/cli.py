@@ -25,6 +25,7 @@ from pathlib import Path
 
 from fmu.freshness import default_plant_fmu, plant_fmu_help, require_current_fmu
 from pipeline.cosim.runfiles import write_json
+from pipeline.run.executors import add_cluster_option, check_executor_options
 from pipeline.run.files import atomic_write_text
 from pipeline.run.progress import Progress
 from pipeline.run.provenance import record
@@ -62,6 +63,7 @@ def _sampling_command(subparsers, name: str, help: str, doc: str, func) -> argpa
     )
     p.add_argument("--profile", default="paper", help="paper, quick, or a profile .toml file")
     p.add_argument("--workers", type=int, help="worker processes (default: all cores)")
+    add_cluster_option(p, "the reading points' evaluations")
     p.add_argument("--seed", type=int, default=1, help="sampling seed")
     p.add_argument("--fmu", type=Path, help=plant_fmu_help())
     p.add_argument("--out", type=Path, required=True, help="output folder")
@@ -125,6 +127,7 @@ def register(subparsers) -> None:
         "DIR/seed_<k> (resumed where they stopped) and score them too",
     )
     p.add_argument("--workers", type=int, help="worker processes for --more-seeds (default: all cores)")
+    add_cluster_option(p, "the further seeds' optimizations (--more-seeds)")
     p.add_argument(
         "--seeds", type=int, help="with --more-seeds: how many seeds in all (default: the profile's)"
     )
@@ -135,11 +138,18 @@ def register(subparsers) -> None:
 
 
 def run_more_seeds(
-    profile_name, reading, fmu_path, out: Path, given: list[Path], workers, seeds: int | None = None
+    profile_name,
+    reading,
+    fmu_path,
+    out: Path,
+    given: list[Path],
+    workers,
+    seeds: int | None = None,
+    cluster: str | None = None,
 ) -> list[Path]:
     """Run the profile's PSO for the seeds from its own on until `given` and these make `seeds` (default:
     the profile's [replication] seeds), each in out/seed_<k> under the optimize command's folder rules
-    (resumed where it stopped)."""
+    (resumed where it stopped), on `workers` local processes or on the Dask `cluster`."""
     import json
 
     from pipeline.optimize.cli import RESUMABLE
@@ -160,9 +170,11 @@ def run_more_seeds(
         folder = out / f"seed_{seed}"
         if not (folder / "result.json").is_file():
             profile = load_profile(profile_name, seed=seed, reading=reading)
-            n_workers = prepare_run(profile, workers, 2)
+            n_workers = prepare_run(profile, workers, 2, cluster)
             with OutputFolder(folder, "optimize", resume=True, keep_on_failure=RESUMABLE) as held:
-                run_optimization(profile, fmu_path, held.path, workers=n_workers, resume=True)
+                run_optimization(
+                    profile, fmu_path, held.path, workers=n_workers, resume=True, cluster=cluster
+                )
         folders.append(folder)
     return folders
 
@@ -177,6 +189,7 @@ def _experiment(args) -> Experiment:
 
 
 def run(args: argparse.Namespace) -> int:
+    from pipeline.optimize.run import evaluations
     from pipeline.replication.run import replicate, side_by_side, side_by_side_markdown, write
     from pipeline.study.readings import get_reading
 
@@ -186,6 +199,9 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--more-seeds and --also-reading need --profile (the optimization of each seed)")
     if args.more_seeds:
         check_output_path(args.more_seeds)
+    elif args.cluster is not None:
+        raise ValueError("--cluster runs the further seeds' optimizations: it needs --more-seeds DIR")
+    check_executor_options(args.workers, args.cluster)
     experiment = _experiment(args)
     others = list(dict.fromkeys(args.also_reading))
     for name in others:
@@ -205,19 +221,26 @@ def run(args: argparse.Namespace) -> int:
         folders = list(args.opt)
         if args.more_seeds:
             folders += run_more_seeds(
-                args.profile, args.reading, fmu, args.more_seeds, folders, args.workers, args.seeds
+                args.profile,
+                args.reading,
+                fmu,
+                args.more_seeds,
+                folders,
+                args.workers,
+                args.seeds,
+                args.cluster,
             )
         result = replicate(experiment, fmu, folders)
-        result["record"]["provenance"] = record({"fmu": fmu})
+        result["record"]["provenance"] = record({"fmu": fmu}, evaluation=evaluations(folders))
         result["record"]["wall_time_s"] = time.perf_counter() - started
         write(result, folder.path)
         cards = {experiment.reading: result["record"]}
         for name in others:
             seeds = run_more_seeds(
-                args.profile, name, fmu, args.more_seeds / name, [], args.workers, args.seeds
+                args.profile, name, fmu, args.more_seeds / name, [], args.workers, args.seeds, args.cluster
             )
             also = replicate(_experiment(argparse.Namespace(**{**vars(args), "reading": name})), fmu, seeds)
-            also["record"]["provenance"] = record({"fmu": fmu})
+            also["record"]["provenance"] = record({"fmu": fmu}, evaluation=evaluations(seeds))
             write(also, folder.path / "readings" / name)
             cards[name] = also["record"]
         table = side_by_side(cards)
@@ -242,6 +265,7 @@ def screen(args: argparse.Namespace) -> int:
 
     started = time.perf_counter()
     check_output_path(args.out)
+    check_executor_options(args.workers, args.cluster)
     profile = load_profile(args.profile, reading=args.reading)
     sizes = profile.replication
     fmu = default_plant_fmu(args.fmu)
@@ -253,7 +277,9 @@ def screen(args: argparse.Namespace) -> int:
     with (
         OutputFolder(args.out, "screen", force=args.force) as folder,
         Progress("screen (Morris, Sobol')", total, "reading points") as progress,
-        PointEvaluator(fmu, profile.experiment, args.workers, progress=progress) as evaluate,
+        PointEvaluator(
+            fmu, profile.experiment, args.workers, progress=progress, cluster=args.cluster
+        ) as evaluate,
     ):
         morris = screening.morris(evaluate, sizes["morris_trajectories"], args.seed)
         factors = screening.continuous(screening.ranked(morris))[: sizes["sobol_factors"]]
@@ -265,7 +291,7 @@ def screen(args: argparse.Namespace) -> int:
             "morris": morris,
             "sobol": sobol,
             "evaluations": evaluate.evaluations,
-            "provenance": record({"fmu": fmu}),
+            "provenance": record({"fmu": fmu}, evaluation=evaluate.describe()),
             "wall_time_s": time.perf_counter() - started,
         }
         write_json(folder.path / "sensitivity.json", result)
@@ -295,22 +321,25 @@ def search(args: argparse.Namespace) -> int:
 
     started = time.perf_counter()
     check_output_path(args.out)
+    check_executor_options(args.workers, args.cluster)
     profile = load_profile(args.profile)
     fmu = default_plant_fmu(args.fmu)
     require_current_fmu(fmu)
     # the search keeps its sample and each refinement in the folder, so a rerun continues (--resume)
-    with OutputFolder(
-        args.out,
-        "search",
-        force=args.force,
-        resume=args.resume,
-        resumable=True,
-        keep_on_failure=("samples.json", "refined.json"),
-    ) as folder:
-        result = readings_search.run_search(
-            PointEvaluator, fmu, profile, args.workers, args.seed, folder.path
-        )
-        result |= {"provenance": record({"fmu": fmu}), "wall_time_s": time.perf_counter() - started}
+    with (
+        OutputFolder(
+            args.out,
+            "search",
+            force=args.force,
+            resume=args.resume,
+            resumable=True,
+            keep_on_failure=("samples.json", "refined.json"),
+        ) as folder,
+        PointEvaluator(fmu, profile.experiment, args.workers, cluster=args.cluster) as evaluate,
+    ):
+        result = readings_search.run_search(evaluate, profile, args.seed, folder.path)
+        provenance = record({"fmu": fmu}, evaluation=evaluate.describe())
+        result |= {"provenance": provenance, "wall_time_s": time.perf_counter() - started}
         write_json(folder.path / "search.json", result)
         atomic_write_text(folder.path / "search.md", readings_search.markdown(result))
     best = result["refined"][0] if result["refined"] else None

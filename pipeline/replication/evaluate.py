@@ -156,10 +156,11 @@ def evaluate_point(
 
 
 class PointEvaluator:
-    """evaluate_point for batches of points on `workers` processes (default: all cores;
-    pipeline.run.executors:
-    killable at any moment, so Ctrl-C stops a screening at once), kept between batches; results in order.
-    progress: an optional pipeline.run.progress.Progress, advanced by every point evaluated."""
+    """evaluate_point for batches of points on `workers` processes (default: all cores; killable at any
+    moment, so Ctrl-C stops a screening at once) or on the Dask `cluster` (pipeline.run.executors), kept
+    between batches; results in order, whatever runs them (each point is computed alone). `landscape`
+    (evaluate_point's) may be changed between calls. progress: an optional pipeline.run.progress.Progress,
+    advanced by every point evaluated."""
 
     def __init__(
         self,
@@ -168,9 +169,10 @@ class PointEvaluator:
         workers: int | None = None,
         landscape: bool = False,
         progress=None,
+        cluster: str | None = None,
     ):
         self.experiment, self.landscape = experiment, landscape
-        self._executor = open_executor(fmu_path, workers)
+        self._executor = open_executor(fmu_path, workers, cluster)
         self.progress = progress
         self.evaluations = 0
 
@@ -185,6 +187,10 @@ class PointEvaluator:
             if self.progress is not None:
                 self.progress.update(self.progress.position + len(batch))
         return results
+
+    def describe(self) -> dict:
+        """Where the points are evaluated, for the provenance record."""
+        return self._executor.describe()
 
     def close(self) -> None:
         if self._executor is not None:

@@ -90,8 +90,9 @@ def refine(evaluate: PointEvaluator, start: Mapping[str, object], config: PSOCon
     }
 
 
-def run_search(evaluator_class, fmu_path, profile, workers: int | None, seed: int, out=None) -> dict:
-    """The search on the profile's experiment (its search steps), with its [replication] sizes.
+def run_search(evaluate: PointEvaluator, profile, seed: int, out=None) -> dict:
+    """The search on the profile's experiment (its search steps), with its [replication] sizes, its points
+    evaluated by `evaluate` (a PointEvaluator of that experiment).
 
     1. `search_samples` Latin-hypercube points; the best point of each combination of alternatives;
     2. for the `search_combinations` best combinations, a swarm on the margin of rows 2-4;
@@ -142,24 +143,22 @@ def run_search(evaluator_class, fmu_path, profile, workers: int | None, seed: in
         keep(progress, {"identity": identity | {"sizes": dict(sizes)}, "refined": done})
         return r
 
-    evaluations = 0
-    with evaluator_class(fmu_path, profile.experiment, workers) as evaluate:
-        if samples is None:
-            samples = space_filling(evaluate, sizes["search_samples"], seed)
-            keep(kept, {"identity": identity, "samples": samples})
-        best: dict[tuple, dict] = {}
-        for sample in samples:
-            key = combination(sample["point"])
-            if key not in best or sample["measures"]["margin"] > best[key]["measures"]["margin"]:
-                best[key] = sample
-        order = sorted(best, key=lambda k: -best[k]["measures"]["margin"])
-        refined = [step(evaluate, "margin", best[key]) for key in order[: sizes["search_combinations"]]]
-        evaluations += evaluate.evaluations
+    before = evaluate.evaluations
+    evaluate.landscape = False  # the sample and the margin step: rows 2-4 only
+    if samples is None:
+        samples = space_filling(evaluate, sizes["search_samples"], seed)
+        keep(kept, {"identity": identity, "samples": samples})
+    best: dict[tuple, dict] = {}
+    for sample in samples:
+        key = combination(sample["point"])
+        if key not in best or sample["measures"]["margin"] > best[key]["measures"]["margin"]:
+            best[key] = sample
+    order = sorted(best, key=lambda k: -best[k]["measures"]["margin"])
+    refined = [step(evaluate, "margin", best[key]) for key in order[: sizes["search_combinations"]]]
     refined.sort(key=lambda r: -r["objective"])
-    with evaluator_class(fmu_path, profile.experiment, workers, landscape=True) as evaluate:
-        for r in list(refined[: sizes["landscape_combinations"]]):
-            refined.append(step(evaluate, "landscape", {"point": r["point"], "measures": r["measures"]}))
-        evaluations += evaluate.evaluations
+    evaluate.landscape = True  # the same workers, now also scanning the tonic landscape
+    for r in list(refined[: sizes["landscape_combinations"]]):
+        refined.append(step(evaluate, "landscape", {"point": r["point"], "measures": r["measures"]}))
     refined.sort(key=lambda r: (r["step"] != "landscape", -r["objective"]))
     return {
         "profile": profile.name,
@@ -170,7 +169,7 @@ def run_search(evaluator_class, fmu_path, profile, workers: int | None, seed: in
             for k in order
         ],
         "refined": refined,
-        "evaluations": evaluations,
+        "evaluations": evaluate.evaluations - before,
     }
 
 

@@ -17,7 +17,8 @@ Jobs do not influence each other, so a result never depends on the executor that
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Protocol
 
@@ -74,6 +75,33 @@ class WorkerProcesses:
         self._pool.close(abandon)
 
 
+#: what --cluster takes (docs/cluster.md)
+CLUSTER_METAVAR = "local|tcp://HOST:PORT"
+
+
+def add_cluster_option(parser, what: str = "the evaluations") -> None:
+    """The --cluster option of every command whose work can run on Dask (docs/cluster.md); check its
+    value, with --workers, by check_executor_options before any work."""
+    parser.add_argument(
+        "--cluster",
+        metavar=CLUSTER_METAVAR,
+        help=f"run {what} on Dask: a LocalCluster on this machine, or a running scheduler "
+        "(tcp:// or tls://; docs/cluster.md); the results are those of a local run",
+    )
+
+
+def check_executor_options(workers: int | None, cluster: str | None) -> None:
+    """Refuse a --workers below 1, a malformed --cluster value and --workers with a cluster that has its
+    own workers (pipeline.run.cluster.check_cluster), naming the value; Dask is imported only for a
+    cluster."""
+    if workers is not None and workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {workers}")
+    if cluster is not None:
+        from pipeline.run.cluster import check_cluster
+
+        check_cluster(cluster, workers)
+
+
 def open_executor(fmu_path: Path, workers: int | None = None, cluster: str | None = None) -> Executor:
     """The executor for `workers` local processes (default: all cores; 1: this process), or for a Dask
     cluster: `cluster="local"` (a LocalCluster of `workers` processes on the loopback interface) or a
@@ -86,3 +114,18 @@ def open_executor(fmu_path: Path, workers: int | None = None, cluster: str | Non
     if n < 1:
         raise ValueError(f"--workers must be >= 1, got {n}")
     return WorkerProcesses(fmu_path, n) if n > 1 else InProcess(fmu_path)
+
+
+@contextmanager
+def opened_executor(
+    fmu_path: Path, workers: int | None = None, cluster: str | None = None
+) -> Iterator[Executor]:
+    """open_executor's executor for the duration of a ``with`` block: closed after it, at once (abandoning
+    the work in progress) when the block fails or is interrupted."""
+    executor = open_executor(fmu_path, workers, cluster)
+    try:
+        yield executor
+    except BaseException:
+        executor.close(abandon=True)
+        raise
+    executor.close()
