@@ -80,6 +80,10 @@ DRIVEN := $(BUILD)/fmu/BlockPersonDrivenPlatform.fmu
 # on the sources whose code computes it; `python -m pipeline step` runs one and records its inputs' digest.
 # The rules remake themselves when a source of a step (or of the command writing them) changes.
 STEPS_MK := $(BUILD)/pipeline/steps.mk
+# CLUSTER=local or CLUSTER=tcp://HOST:PORT (tls://): the steps that take --cluster run their work on Dask
+# (docs/cluster.md); where they ran changes neither their results nor whether those are current
+CLUSTER ?=
+CLUSTER_OPTION := $(if $(CLUSTER),--cluster $(CLUSTER))
 # read (and so written) only for the goals that run steps
 ifneq ($(filter pipeline report analysis pso replicate compare screen $(BUILD)/pipeline/%,$(MAKECMDGOALS)),)
 $(STEPS_MK): $(STAMP)
@@ -95,7 +99,7 @@ compare: $(STEP_optimizers) ## PSO against CMA-ES on equal budgets over seeds (P
 screen: $(STEP_screening) ## the scorecard's sensitivity to the open choices (Morris, Sobol')
 
 search: $(FMUS) ## search the open choices for readings that pass the scorecard (explicit only; slow)
-	$(PY) -m pipeline search --profile $(PROFILE) --fmu $(PLANT) --resume --out $(BUILD)/search/$(PROFILE)
+	$(PY) -m pipeline search --profile $(PROFILE) --fmu $(PLANT) --resume --out $(BUILD)/search/$(PROFILE) $(CLUSTER_OPTION)
 
 # the designs the profile has optimized so far (PSO, study and co-activation costs) join the FSA design
 SSP_PARAMS := $(wildcard $(RUN)/opt/best_params.json $(RUN)/opt_coactivation/best_params.json)
@@ -111,7 +115,7 @@ pso: $(STEP_opt) $(STEP_opt_coactivation) ## both two-stage optimizations of PRO
 
 report: $(REPORT) ## the report of PROFILE (runs every step it needs)
 
-pipeline: $(REPORT) ## run the whole study (PROFILE=paper|quick): build/pipeline/PROFILE/report/index.html
+pipeline: $(REPORT) ## run the whole study (PROFILE=paper|quick; CLUSTER=local|tcp://HOST:PORT: on Dask): build/pipeline/PROFILE/report/index.html
 	@echo "report: $(REPORT), numbers: $(RUN)/results.json"
 
 bench: $(FMUS) ## benchmark the evaluation paths, Peterka's protocol and the paper PSO (build/bench/results.json)

@@ -37,7 +37,7 @@ from pipeline.run.executors import add_cluster_option
 from pipeline.run.rundir import OutputFolder, add_force_option
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m analysis", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
@@ -88,7 +88,11 @@ def main(argv: list[str] | None = None) -> int:
     bench.register(sub)
     subject_sinusoid.register(sub)
     humanfit.register(sub)
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
     if args.command in ("bench", "fit-human", "score-subject"):
         return run_command(args.func, args)
     if args.command == "report":

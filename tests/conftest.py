@@ -103,3 +103,35 @@ def tiny_profile(tmp_path):
         '[pso]\nvariant = "study"\nparticles = 4\nepochs = 2\nseed = 3\n'
     )
     return profile
+
+
+#: the replication's smallest sizes (replication_profile)
+TINY_REPLICATION = """
+[replication]
+seeds = 2
+morris_trajectories = 2
+sobol_samples = 4
+sobol_factors = 2
+search_samples = 4
+search_combinations = 1
+search_particles = 2
+search_epochs = 1
+landscape_combinations = 1
+"""
+
+
+@pytest.fixture()
+def replication_profile(tmp_path):
+    """A 16 s experiment at the search steps (a cost window of two platform cycles, the fewest the erratic
+    measure reads), a 4 x 1 swarm and the smallest replication sizes: the replication commands' workload."""
+    experiment = tmp_path / "short.toml"
+    experiment.write_text(
+        '[experiment]\ncontroller = "sns"\nduration_s = 16.0\n[cost]\nwindow_start_s = '
+        "3.0\nwindow_end_s = 16.0\n"
+    )
+    path = tmp_path / "tiny.toml"
+    path.write_text(
+        f'[optimize]\nexperiment = "{experiment}"\nbackend = "compiled"\ncommunication_step_ms = 2.0\n'
+        "sns_step_ms = 1.0\n[pso]\nparticles = 4\nepochs = 1\nseed = 3\n" + TINY_REPLICATION
+    )
+    return path

@@ -65,7 +65,10 @@ class Step:
     fmus: the plant FMUs it reads (``plant``, ``driven``);
     profile: whether it reads the profile;
     after: the steps whose results it reads;
-    products: the files it writes into its folder, beside ``target``.
+    products: the files it writes into its folder, beside ``target``;
+    cluster: whether its commands take ``--cluster`` (docs/cluster.md): ``python -m pipeline step NAME
+      --cluster ADDR`` (make's CLUSTER) passes it on to them. It is not one of the commands: where the work
+      runs changes neither the results nor whether they are current.
     """
 
     name: str
@@ -78,6 +81,7 @@ class Step:
     profile: bool = True
     after: tuple[str, ...] = ()
     products: tuple[str, ...] = ()
+    cluster: bool = False
 
     @property
     def files(self) -> tuple[str, ...]:
@@ -117,7 +121,7 @@ def _fit_human(name: str, *extra: str) -> Step:
         name, name, "fit.json", "analysis",
         (("fit-human", "--profile", "{profile}", "--fmu", "{driven}", *extra, "--force", "--out", "{out}"),),
         ("analysis.humanfit",), fmus=("driven",), after=("check",),
-        products=("best_params.json", "fitted_subject.toml", "history.csv"),
+        products=("best_params.json", "fitted_subject.toml", "history.csv"), cluster=True,
     )  # fmt: skip
 
 
@@ -128,7 +132,7 @@ ABLATION_STEPS = {option: f"fit_human_without_{option}" for option in HUMAN_FIT_
 def _frequency(name: str, *extra: str, after: tuple[str, ...] = ("check",)) -> Step:
     return Step(
         name, name, "comparison.json", "analysis", ((*_FREQUENCY, *extra),), _FREQUENCY_ENTRY,
-        fmus=("driven",), after=after, products=_FREQUENCY_FILES,
+        fmus=("driven",), after=after, products=_FREQUENCY_FILES, cluster=True,
     )  # fmt: skip
 
 
@@ -144,16 +148,16 @@ STEPS: tuple[Step, ...] = (
     _frequency("analysis_pre"),
     Step(
         "opt_tonic", "opt", "stage_tonic.json", "pipeline", ((*_OPTIMIZE, "--stage", "tonic"),),
-        _OPTIMIZE_ENTRY, fmus=("plant",), after=("check",),
+        _OPTIMIZE_ENTRY, fmus=("plant",), after=("check",), cluster=True,
     ),
     Step(
         "opt", "opt", "result.json", "pipeline", ((*_OPTIMIZE, "--stage", "synapses"),), _OPTIMIZE_ENTRY,
-        fmus=("plant",), after=("opt_tonic",), products=_OPTIMIZE_FILES,
+        fmus=("plant",), after=("opt_tonic",), products=_OPTIMIZE_FILES, cluster=True,
     ),
     Step(
         "opt_coactivation", "opt_coactivation", "result.json", "pipeline",
         ((*_OPTIMIZE, "--cost", "coactivation"),), _OPTIMIZE_ENTRY, fmus=("plant",), after=("check",),
-        products=_OPTIMIZE_FILES,
+        products=_OPTIMIZE_FILES, cluster=True,
     ),
     _simulation("pso", "--params", "{run}/opt/best_params.json", after=("opt",)),
     _simulation("pso_coactivation", "--params", "{run}/opt_coactivation/best_params.json",
@@ -176,7 +180,7 @@ STEPS: tuple[Step, ...] = (
         (("replicate", "--profile", "{profile}", "--fmu", "{plant}", "--opt", "{run}/opt",
           "--more-seeds", "{run}/seeds", "--force", "--out", "{out}"),),
         ("pipeline.cli", "pipeline.replication.cli"), fmus=("plant",), after=("opt",),
-        products=("scorecard.md",),
+        products=("scorecard.md",), cluster=True,
     ),
     # PSO against CMA-ES over the profile's [comparison] seeds and budgets; the replication's PSO runs at the
     # full budget are the same runs and are reused
@@ -185,13 +189,13 @@ STEPS: tuple[Step, ...] = (
         (("compare-optimizers", "--profile", "{profile}", "--fmu", "{plant}", "--reuse", "{run}/opt",
           "{run}/seeds", "--resume", "--out", "{out}"),),
         ("pipeline.cli", "pipeline.comparison.cli"), fmus=("plant",), after=("replication",),
-        products=("comparison.md", "convergence.png", "costs.png", "parameters.png"),
+        products=("comparison.md", "convergence.png", "costs.png", "parameters.png"), cluster=True,
     ),
     Step(
         "screening", "screening", "sensitivity.json", "pipeline",
         (("screen", "--profile", "{profile}", "--fmu", "{plant}", "--force", "--out", "{out}"),),
         ("pipeline.cli", "pipeline.replication.cli"), fmus=("plant",), after=("check",),
-        products=("sensitivity.md",),
+        products=("sensitivity.md",), cluster=True,
     ),
     Step(
         "network", ".", "network.svg", "pipeline",
@@ -275,8 +279,9 @@ class Layout:
             files.update({f"step:{before}/{p}": folder(self.run, before) / p for p in step(before).products})
         return files
 
-    def argv(self, name: str) -> list[list[str]]:
-        """The step's commands, each a full argument list for this interpreter."""
+    def argv(self, name: str, cluster: str | None = None) -> list[list[str]]:
+        """The step's commands, each a full argument list for this interpreter; with `cluster`, those of a
+        step that takes it run their work there (``--cluster``)."""
         s = step(name)
         values = {
             "profile": self.profile,
@@ -293,6 +298,8 @@ class Layout:
                     args += [values["plant"], values["driven"]]
                 else:
                     args.append(arg.format(**values))
+            if cluster is not None and s.cluster:
+                args += ["--cluster", cluster]
             commands.append([sys.executable, "-m", s.module, *args])
         return commands
 
@@ -400,7 +407,8 @@ GENERATOR_ENTRY = ("pipeline.cli", "pipeline.manifest.cli")
 
 def makefile(out: Path) -> str:
     """Make rules for every step, in terms of the Makefile's BUILD, RUN, PROFILE, PROFILE_FILE, PLANT,
-    DRIVEN and PY; STEP_<name> names each step's target. The rules remake `out` (their own file) when a
+    DRIVEN, PY and CLUSTER_OPTION (``--cluster $(CLUSTER)``, or nothing); STEP_<name> names each step's
+    target. The rules remake `out` (their own file) when a
     source of any step, or of the command that writes them, changes."""
     fmu_vars = {"plant": "$(PLANT)", "driven": "$(DRIVEN)"}
 
@@ -427,7 +435,7 @@ def makefile(out: Path) -> str:
         lines += [
             f"STEP_{s.name} := {target(s.name)}",
             " ".join(outputs(s.name)) + (" &: " if s.products else ": ") + " \\\n\t\t".join(prerequisites),
-            f"\t$(PY) -m pipeline step {s.name} --profile $(PROFILE) --build $(BUILD)",
+            f"\t$(PY) -m pipeline step {s.name} --profile $(PROFILE) --build $(BUILD) $(CLUSTER_OPTION)",
             "",
         ]
     everything = {p for s in STEPS for p in sources(s.name)}

@@ -1,6 +1,7 @@
 """``python -m pipeline step | status | makefile``: run the pipeline's steps from the manifest.
 
     python -m pipeline step fsa --profile quick [--build build]   # run one step, record its inputs' digest
+    python -m pipeline step opt --profile quick --cluster local   # its work on Dask, if it takes --cluster
     python -m pipeline status --profile quick [--build build]     # which results are current, which stale
     python -m pipeline makefile --out build/pipeline/steps.mk      # the make rules of every step
     python -m pipeline makefile --controller --out build/fmu/controller.mk  # the controller FMU's sources
@@ -30,6 +31,7 @@ from pipeline.manifest import (
     step,
     write_record,
 )
+from pipeline.run.executors import add_cluster_option, check_executor_options
 from pipeline.run.files import atomic_write_text
 
 
@@ -42,6 +44,7 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("step", help="run one step of the pipeline and record the digest of its inputs")
     p.add_argument("name", choices=list(BY_NAME), help="the step")
     _layout_options(p)
+    add_cluster_option(p, "the step's work, if its commands take --cluster,")
     p.set_defaults(func=_step)
     s = subparsers.add_parser("status", help="which results of a run are current, stale or missing")
     _layout_options(s)
@@ -59,6 +62,7 @@ def register(subparsers) -> None:
 
 
 def _step(args) -> int:
+    check_executor_options(None, args.cluster)
     layout = Layout(args.build, args.profile)
     # the digest is taken before the step runs: an input edited while it runs leaves the result stale
     digest = layout.digest(args.name)
@@ -70,7 +74,7 @@ def _step(args) -> int:
         print(f"step {args.name}: its inputs' contents are those it was made from; not rerun", flush=True)
         return 0
     started = time.time()
-    for argv in layout.argv(args.name):
+    for argv in layout.argv(args.name, args.cluster):
         print(" ".join(argv[1:]), flush=True)
         done = subprocess.run(argv)
         if done.returncode != 0:

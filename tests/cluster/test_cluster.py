@@ -9,7 +9,6 @@ import re
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -29,11 +28,11 @@ from pipeline.run.cluster import (
     run_on_worker,
 )
 from pipeline.run.provenance import file_sha256
-from pipeline.run.rundir import MARKER_NAME
 from pipeline.study.experiment import load_experiment
 from pipeline.study.profile import load_profile
+from tests.cluster.conftest import scheduler_address
 from tests.cluster.plugins import ExitDuringBatch
-from tests.common import without_timing
+from tests.common import assert_same_results
 
 pytestmark = pytest.mark.slow  # Dask clusters: make test runs it, make test-fast leaves it out
 
@@ -58,25 +57,12 @@ def _optimize(fmu: Path, out: Path, *options: str, env=None) -> None:
     assert done.returncode == 0, done.stderr
 
 
-def _same_run(a: Path, b: Path) -> None:
-    """Two optimizer output directories hold the same run: every file equal, JSON files up to their
-    wall times and provenance."""
-    names = sorted(p.name for p in a.iterdir() if p.name != MARKER_NAME)  # the CLI's folder marker
-    assert names == sorted(p.name for p in b.iterdir() if p.name != MARKER_NAME)
-    for name in names:
-        if name.endswith(".json") and not name.startswith("checkpoint"):
-            ra, rb = (without_timing(json.loads((d / name).read_text())) for d in (a, b))
-            assert ra == rb, name
-        else:
-            assert (a / name).read_bytes() == (b / name).read_bytes(), name
-
-
 @pytest.mark.slow
 def test_quick_profile_on_a_two_worker_local_cluster_equals_the_local_pool(plant_fmu, tmp_path):
     run_optimization(load_profile("quick"), plant_fmu, tmp_path / "pool", workers=2, progress=None)
     out = tmp_path / "dask"
     _optimize(plant_fmu, out, "--profile", "quick", "--cluster", "local", "--workers", "2")
-    _same_run(tmp_path / "pool", out)
+    assert_same_results(tmp_path / "pool", out)
     evaluation = json.loads((out / "result.json").read_text())["provenance"]["evaluation"]
     assert evaluation["kind"] == "dask" and evaluation["local"] and evaluation["workers"] == 2
     assert evaluation["scheduler"].startswith("tcp://127.0.0.1:")
@@ -100,7 +86,7 @@ def test_a_worker_lost_mid_batch_is_replaced_and_the_run_ends_with_the_same_resu
     assert not psutil.pid_exists(before[killed])  # that worker process really died mid-batch
     client.wait_for_workers(2, timeout=60)  # and its nanny started a new one
     assert killed not in client.run(os.getpid)
-    _same_run(tmp_path / "ref", tmp_path / "dask")
+    assert_same_results(tmp_path / "ref", tmp_path / "dask")
 
 
 @pytest.mark.slow
@@ -132,7 +118,7 @@ def test_an_optimization_over_tls_with_the_credentials_in_the_environment(
     _optimize(
         plant_fmu, out, "--profile", str(tiny_profile), "--stage", "tonic", "--cluster", address, env=env
     )
-    _same_run(tmp_path / "ref", out)
+    assert_same_results(tmp_path / "ref", out)
 
 
 def test_a_local_cluster_listens_on_the_loopback_interface_only_and_gives_the_in_process_costs(plant_fmu):
@@ -245,14 +231,7 @@ def test_a_scheduler_without_this_project_is_named(plant_fmu, tmp_path):
         stderr=subprocess.DEVNULL,
     )
     try:
-        deadline = time.monotonic() + 60
-        while True:  # until the scheduler has written its address
-            try:
-                address = json.loads(scheduler_file.read_text())["address"]
-                break
-            except (OSError, ValueError, KeyError):
-                assert time.monotonic() < deadline, "the scheduler did not start"
-                time.sleep(0.1)
+        address = scheduler_address(scheduler_file)
         with pytest.raises(ClusterError, match=f"the Dask scheduler at {re.escape(address)} cannot import"):
             DaskCluster(address, plant_fmu)
     finally:

@@ -7,35 +7,10 @@ import pytest
 
 from pipeline.cli import main
 
-TINY_SIZES = """
-[replication]
-seeds = 2
-morris_trajectories = 2
-sobol_samples = 4
-sobol_factors = 2
-search_samples = 4
-search_combinations = 1
-search_particles = 2
-search_epochs = 1
-landscape_combinations = 1
-"""
-
 
 @pytest.fixture()
-def profile(tmp_path):
-    """A 16 s experiment at the search steps (a cost window of two platform cycles, the fewest the erratic
-    measure reads), a 4 x 1 swarm and the smallest replication sizes."""
-    experiment = tmp_path / "short.toml"
-    experiment.write_text(
-        '[experiment]\ncontroller = "sns"\nduration_s = 16.0\n[cost]\nwindow_start_s = '
-        "3.0\nwindow_end_s = 16.0\n"
-    )
-    path = tmp_path / "tiny.toml"
-    path.write_text(
-        f'[optimize]\nexperiment = "{experiment}"\nbackend = "compiled"\ncommunication_step_ms = 2.0\n'
-        "sns_step_ms = 1.0\n[pso]\nparticles = 4\nepochs = 1\nseed = 3\n" + TINY_SIZES
-    )
-    return path
+def profile(replication_profile):
+    return replication_profile
 
 
 @pytest.mark.slow
