@@ -29,8 +29,9 @@ def short_experiment(duration_s: float, window_start_s: float) -> str:
 def assert_same_results(a, b) -> None:
     """Two folders hold the same results, at any depth: the same files, JSON files equal up to their wall
     times and provenance (and to the folder they lie in: paths under `a` read as under `b`), every other
-    file equal byte for byte, but SVG figures (they carry their creation date and random ids) and the
-    output folders' markers (pipeline.run.rundir.MARKER_NAME)."""
+    file (an optimizer's checkpoint too: a sealed envelope, no timing) equal byte for byte, but SVG figures
+    (they carry their creation date and random ids) and the output folders' markers
+    (pipeline.run.rundir.MARKER_NAME)."""
     import json
     from pathlib import Path
 
@@ -48,7 +49,7 @@ def assert_same_results(a, b) -> None:
     names = files(a)
     assert names == files(b)
     for name in names:
-        if name.endswith(".json"):
+        if name.endswith(".json") and not Path(name).name.startswith("checkpoint"):
             ra = json.loads((a / name).read_text().replace(str(a), str(b)))
             rb = json.loads((b / name).read_text())
             assert without_timing(ra) == without_timing(rb), name

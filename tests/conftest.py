@@ -105,6 +105,13 @@ def tiny_profile(tmp_path):
     return profile
 
 
+@pytest.fixture()
+def compiled_tiny_profile(tiny_profile):
+    """tiny_profile on the compiled evaluation path: the same workload, a fraction of the time."""
+    tiny_profile.write_text(tiny_profile.read_text().replace('backend = "fmu"', 'backend = "compiled"'))
+    return tiny_profile
+
+
 #: the replication's smallest sizes (replication_profile)
 TINY_REPLICATION = """
 [replication]

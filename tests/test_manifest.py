@@ -87,8 +87,8 @@ def _fake_complete_run(build: Path, profile: str) -> None:
         os.utime(path, (future, future))
 
 
-def _make(build: Path, *extra: str, profile: str = "quick") -> list[str]:
-    """The steps `make -n pipeline` would run."""
+def _make_lines(build: Path, *extra: str, profile: str = "quick") -> list[str]:
+    """The step commands `make -n pipeline` would run."""
     stamp = build / "environment-ready"
     stamp.touch()
     command = ["make", "-n", "pipeline", f"PROFILE={profile}", f"BUILD={build}", f"PY={sys.executable}"]
@@ -96,7 +96,12 @@ def _make(build: Path, *extra: str, profile: str = "quick") -> list[str]:
         [*command, f"STAMP={stamp}", *extra], cwd=REPO, capture_output=True, text=True, timeout=120
     )
     assert done.returncode == 0, done.stdout + done.stderr
-    return [line.split(" step ")[1].split()[0] for line in done.stdout.splitlines() if " step " in line]
+    return [line for line in done.stdout.splitlines() if " step " in line]
+
+
+def _make(build: Path, *extra: str, profile: str = "quick") -> list[str]:
+    """The steps `make -n pipeline` would run."""
+    return [line.split(" step ")[1].split()[0] for line in _make_lines(build, *extra, profile=profile)]
 
 
 @pytest.mark.parametrize(
@@ -313,3 +318,56 @@ def test_an_input_edited_while_its_step_runs_leaves_the_step_for_make_to_rerun(t
     assert "changed while it ran (changed: source pipeline/cost.py)" in capsys.readouterr().err
     assert status(layout.run, "network", layout.input_files("network"))[0] == "stale"
     assert layout.target("network").stat().st_mtime < source.stat().st_mtime  # so make runs it again
+
+
+#: the steps whose commands run their work on Dask with --cluster (docs/cluster.md)
+CLUSTER_STEPS = {
+    "analysis_pre", "opt_tonic", "opt", "opt_coactivation", "analysis_post", "analysis_study", "fit_human",
+    *manifest.ABLATION_STEPS.values(), "analysis_fitted", "replication", "optimizers", "screening",
+}  # fmt: skip
+
+
+def test_the_steps_that_take_a_cluster_are_those_whose_commands_take_it():
+    from analysis.__main__ import build_parser as analysis_parser
+    from pipeline.cli import build_parser as pipeline_parser
+
+    commands = {}
+    for module, parser in (("pipeline", pipeline_parser()), ("analysis", analysis_parser())):
+        (choices,) = (a.choices for a in parser._actions if a.choices and isinstance(a.choices, dict))
+        for name, sub in choices.items():
+            commands[module, name] = any("--cluster" in a.option_strings for a in sub._actions)
+    for s in STEPS:
+        for command in s.commands:
+            takes = commands.get((s.module, command[0]), False)  # fmu's commands take none
+            assert takes == s.cluster, (s.name, command[0])
+    assert {s.name for s in STEPS if s.cluster} == CLUSTER_STEPS
+
+
+def test_a_cluster_reaches_the_commands_of_the_steps_that_take_it_and_not_their_digest(tmp_path):
+    layout = Layout(tmp_path, "quick")
+    address = "tcp://10.0.0.5:8786"
+    for s in STEPS:
+        expected = [[*argv, "--cluster", address] if s.cluster else argv for argv in layout.argv(s.name)]
+        assert layout.argv(s.name, address) == expected, s.name
+
+
+def test_make_passes_its_cluster_to_every_step_and_a_cluster_leaves_results_current(tmp_path, capsys):
+    from argparse import Namespace
+
+    from pipeline.manifest import cli
+
+    build = tmp_path / "build"
+    _fake_complete_run(build, "quick")
+    assert _make(build, "CLUSTER=local") == []  # where the steps would run changes nothing that is done
+    lines = _make_lines(build, "CLUSTER=tcp://10.0.0.5:8786", "--what-if=analysis/peterka.py")
+    assert {line.split(" step ")[1].split()[0] for line in lines} >= {"analysis_pre", "report"}
+    assert all(line.endswith(" --cluster tcp://10.0.0.5:8786") for line in lines), lines
+    assert all(" --cluster " not in line for line in _make_lines(build, "--what-if=analysis/peterka.py"))
+    # a result made here is current for a run on a cluster: the step is not rerun, nothing is contacted
+    layout = Layout(build, "quick")
+    write_record(layout.run, "analysis_pre", layout.digest("analysis_pre"))
+    args = Namespace(name="analysis_pre", profile="quick", build=build, cluster="tcp://127.0.0.1:1")
+    assert cli._step(args) == 0
+    assert "step analysis_pre: its inputs' contents are those it was made from; not rerun" in (
+        capsys.readouterr().out
+    )

@@ -34,21 +34,23 @@ def _evaluations(command: str, out) -> list[dict]:
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    ("command", "options"),
+    ("command", "profile", "options"),
     [
         # one further seed under each of the two readings the profile compares: two optimizations
-        ("replicate", ["--more-seeds", "{folder}/seeds", "--seeds", "1"]),
-        ("compare-optimizers", ["--seeds", "1", "--budgets", "1.0"]),
-        ("screen", []),
-        ("search", []),
+        ("replicate", "replication_profile", ["--more-seeds", "{folder}/seeds", "--seeds", "1"]),
+        # PSO and CMA-ES once each (one CMA-ES generation needs the tiny profile's 4 x (2 + 1) evaluations)
+        ("compare-optimizers", "compiled_tiny_profile", ["--seeds", "1", "--budgets", "1.0"]),
+        ("screen", "replication_profile", []),
+        ("search", "replication_profile", []),
     ],
 )
 def test_a_step_on_a_local_cluster_gives_the_local_pools_results(
-    command, options, plant_fmu, replication_profile, tmp_path
+    command, profile, options, plant_fmu, tmp_path, request
 ):
+    profile = request.getfixturevalue(profile)
     for where, cluster in (("pool", []), ("dask", ["--cluster", "local"])):
         folder = tmp_path / where
-        args = [command, "--profile", str(replication_profile), "--fmu", str(plant_fmu), "--workers", "2"]
+        args = [command, "--profile", str(profile), "--fmu", str(plant_fmu), "--workers", "2"]
         args += [*cluster, *(o.format(folder=folder) for o in options), "--out", str(folder / "out")]
         assert main(args) == 0
     assert_same_results(tmp_path / "pool", tmp_path / "dask")

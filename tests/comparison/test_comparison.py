@@ -72,13 +72,14 @@ def test_a_finished_run_matches_from_another_checkout_and_not_with_other_setting
     assert not _matches({"profile": run.profile.to_dict(), "stages": {"tonic": {}}}, run.profile)
 
 
-def test_a_comparison_reuses_a_finished_run_and_writes_its_files(plant_fmu, tiny_profile, tmp_path):
-    tiny_profile.write_text(tiny_profile.read_text().replace('backend = "fmu"', 'backend = "compiled"'))
-    first = load_profile(tiny_profile, seed=3)  # the plan's PSO run of seed 3 at the full budget
+def test_a_comparison_reuses_a_finished_run_and_writes_its_files(plant_fmu, compiled_tiny_profile, tmp_path):
+    first = load_profile(compiled_tiny_profile, seed=3)  # the plan's PSO run of seed 3 at the full budget
     finished = tmp_path / "finished"
     run_optimization(first, plant_fmu, finished, workers=1, progress=None)
     out = tmp_path / "compare"
-    record = compare(tiny_profile, plant_fmu, out, workers=2, reuse=[finished], seeds=2, fractions=[1.0])
+    record = compare(
+        compiled_tiny_profile, plant_fmu, out, workers=2, reuse=[finished], seeds=2, fractions=[1.0]
+    )
     assert not (out / "runs" / "full" / "pso" / "seed_3").exists()  # reused, not run again
     assert (out / "runs" / "full" / "pso" / "seed_4" / "result.json").is_file()
     summary = record["summary"]["full"]
@@ -94,5 +95,7 @@ def test_a_comparison_reuses_a_finished_run_and_writes_its_files(plant_fmu, tiny
         assert (out / name).stat().st_size > 0
     assert json.loads((out / "comparison.json").read_text())["verdict"] == record["verdict"]
     # a second call finds every run finished and only measures again
-    again = compare(tiny_profile, plant_fmu, out, workers=2, reuse=[finished], seeds=2, fractions=[1.0])
+    again = compare(
+        compiled_tiny_profile, plant_fmu, out, workers=2, reuse=[finished], seeds=2, fractions=[1.0]
+    )
     assert again["summary"]["full"]["cmaes"]["cost"] == summary["cmaes"]["cost"]
