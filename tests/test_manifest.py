@@ -314,7 +314,7 @@ def test_an_input_edited_while_its_step_runs_leaves_the_step_for_make_to_rerun(t
         return subprocess.CompletedProcess(argv, 0)
 
     monkeypatch.setattr(cli.subprocess, "run", run_while_the_input_is_edited)
-    assert cli._step(Namespace(name="network", build=layout.build, profile="quick")) == 0
+    assert cli._step(Namespace(name="network", build=layout.build, profile="quick", cluster=None)) == 0
     assert "changed while it ran (changed: source pipeline/cost.py)" in capsys.readouterr().err
     assert status(layout.run, "network", layout.input_files("network"))[0] == "stale"
     assert layout.target("network").stat().st_mtime < source.stat().st_mtime  # so make runs it again
