@@ -114,6 +114,26 @@ def test_the_frequency_analysis_on_a_scheduler_and_workers_started_by_hand(
     assert evaluation["scheduler"] == address and not evaluation["local"] and evaluation["workers"] == 2
 
 
+@pytest.mark.slow
+def test_the_fit_to_people_on_a_local_cluster_gives_the_fit_in_this_process(driven_plant_fmu, tmp_path):
+    """A generation split over two Dask workers (chunks of candidates as lanes) against one chunk here:
+    the same history, subject and costs (fit.json's provenance apart)."""
+    args = ["fit-human", "--profile", "quick", "--population", "4", "--generations", "1", "--cycles", "2"]
+    runs = {"here": ["--workers", "1"], "dask": ["--cluster", "local", "--workers", "2"]}
+    for where, options in runs.items():
+        assert (
+            analysis_main([*args, *options, "--fmu", str(driven_plant_fmu), "--out", str(tmp_path / where)])
+            == 0
+        )
+    fits = {where: json.loads((tmp_path / where / "fit.json").read_text()) for where in runs}
+    assert fits["dask"]["provenance"]["evaluation"]["kind"] == "dask"
+    for key in ("cost", "free_parameters", "design_values", "subject", "evaluations"):
+        assert fits["here"][key] == fits["dask"][key], key
+    assert (tmp_path / "here" / "history.csv").read_bytes() == (
+        tmp_path / "dask" / "history.csv"
+    ).read_bytes()
+
+
 #: every command that takes --cluster, with the arguments it needs besides --cluster, --workers and --out
 COMMANDS = {
     "optimize": (main, ["optimize", "--profile", "quick"]),
