@@ -245,10 +245,10 @@ def _run(
             comparisons[label] = compare_with_human(c.frf, match)
             errors[label]["human_mean"] = _errors(c.frf, _human_curve(match))
     peterka2002 = _peterka2002_run(result.conditions)
+    beside_peterka2002 = None
     if peterka2002 is not None:
-        write_json(
-            out / "peterka2002.json", compare_with_digitized(peterka2002.frf, load_peterka2002_curve())
-        )
+        beside_peterka2002 = compare_with_digitized(peterka2002.frf, load_peterka2002_curve())
+        write_json(out / "peterka2002.json", beside_peterka2002)
     _write_frf_csv(out / "frf.csv", result.conditions, fits)
     write_json(
         out / "icfit.json",
@@ -312,12 +312,8 @@ def _run(
             for k, v in comparisons.items()
         },
         "peterka2002": None
-        if peterka2002 is None
-        else {
-            k: v
-            for k, v in compare_with_digitized(peterka2002.frf, load_peterka2002_curve()).items()
-            if k in ("rms_log_gain_db", "rms_phase_deg", "amplitude_deg")
-        },
+        if beside_peterka2002 is None
+        else {k: beside_peterka2002[k] for k in ("rms_log_gain_db", "rms_phase_deg", "amplitude_deg")},
         "plant_constants": constants,
         "parameters": dict(zip(spec.free_parameter_names(), map(float, free), strict=True)),
         "parameter_source": f"the study's {study_values} values"
