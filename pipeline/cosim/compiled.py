@@ -292,9 +292,7 @@ class CompiledClosedLoop(ClosedLoop):
         lanes = []
         for i, values in enumerate(designs):
             lane = dataclasses.replace(self.experiment, design={**self.experiment.design, **values})
-            base = lane.balance_design()
-            design = dataclasses.replace(base, tension_gain_nA_per_N=tension_gain_for(self.t_max, base))
-            net, current_map = CompiledNetwork(build_balance_network(design)), input_map(design)
+            _, current_map, net = self.design_of(lane)
             if _code_digest(net, current_map, self.experiment.simulation, self.runtime) != key:
                 raise ValueError(
                     f"run {i}'s design {dict(values)} changes the network's wiring or a number that is not"

@@ -23,10 +23,23 @@ from fmu.runtime import LoadedFmu
 from fmu.units import conversion_factor
 from pipeline.cosim.plant import Failure, PlantBatch
 from pipeline.sns.network import CompiledNetwork
-from pipeline.study.balance import build_balance_network, check_free_parameters, tension_gain_for
+from pipeline.study.balance import (
+    BalanceDesign,
+    build_balance_network,
+    check_free_parameters,
+    tension_gain_for,
+)
 from pipeline.study.cost import RunScore, score_run
 from pipeline.study.experiment import Experiment, ExperimentError
-from pipeline.study.signals import PLANT_INPUTS, PLANT_OUTPUTS, PLATFORM_INPUTS, UNITS, check_units, input_map
+from pipeline.study.signals import (
+    PLANT_INPUTS,
+    PLANT_OUTPUTS,
+    PLATFORM_INPUTS,
+    UNITS,
+    InputMap,
+    check_units,
+    input_map,
+)
 from pipeline.units import seconds_to_ms
 
 TRAJECTORY_COLUMNS = (
@@ -225,11 +238,8 @@ class ClosedLoop:
         check_start_values(self.fmu, experiment)
         self.plant_constants = PlantConstants.from_fmu(self.fmu, experiment.plant_start_values())
         self.plant_constants.check_experiment(experiment)
-        base = experiment.balance_design()
-        self.design = dataclasses.replace(base, tension_gain_nA_per_N=tension_gain_for(self.t_max, base))
         #: the plant-to-SNS map (pipeline.study.signals.InputMap), the one every evaluation path uses
-        self.input_map = input_map(self.design)
-        self.network = CompiledNetwork(build_balance_network(self.design))
+        self.design, self.input_map, self.network = self.design_of(experiment)
         self.n_sets = n_sets
         self.driven = all(
             name in self.fmu.variables and self.fmu.variables[name].causality == "input"
@@ -243,6 +253,12 @@ class ClosedLoop:
         self.record_states = record_states
         inputs = PLANT_INPUTS + (PLATFORM_INPUTS if self.driven else ())
         self.plant = PlantBatch(self.fmu, n_sets, inputs, PLANT_OUTPUTS + self.state_names)
+
+    def design_of(self, experiment: Experiment) -> tuple[BalanceDesign, InputMap, CompiledNetwork]:
+        """An experiment's design on this plant (its tension gain from T_max), current map and network."""
+        base = experiment.balance_design()
+        design = dataclasses.replace(base, tension_gain_nA_per_N=tension_gain_for(self.t_max, base))
+        return design, input_map(design), CompiledNetwork(build_balance_network(design))
 
     @property
     def t_max(self) -> float:
